@@ -1,0 +1,16 @@
+# Every find_package of the project lives here. All packages come from Debian (see
+# scripts/install-deps.sh); nothing is vendored or downloaded.
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(Threads REQUIRED)
+
+if(SCAL3R_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+endif()
+
+if(SCAL3R_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+endif()

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Installs every Debian package scal3r needs to build, test and run. Idempotent: packages that are
+# already installed are left alone, and apt-get is only called when something is missing.
+# Usage: sudo bash scripts/install-deps.sh   (run as root; no sudo needed when already root)
+set -euo pipefail
+
+packages=(
+  # toolchain
+  build-essential cmake ninja-build ccache pkg-config git
+  # numerics and geometry
+  libeigen3-dev libceres-dev libnanoflann-dev
+  # CLI, logging, config and data formats
+  libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libyaml-cpp-dev
+  # testing and benchmarking
+  libgtest-dev libgmock-dev libbenchmark-dev
+  # neural network runtime and its fast BLAS (without libopenblas0-pthread libtorch falls back to
+  # ATLAS and runs 3-6x slower)
+  libtorch-dev libopenblas0-pthread
+  # place recognition and images
+  libfaiss-dev libopencv-dev
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+echo "install-deps: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
+echo "install-deps: done"

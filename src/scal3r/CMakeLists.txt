@@ -1,0 +1,3 @@
+# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval} -> nn -> pipeline/train -> exe.
+add_subdirectory(util)
+add_subdirectory(geometry)
