@@ -1,3 +1,5 @@
 # Modules in layer order: util -> geometry -> io -> {backend, mapping, eval} -> nn -> pipeline/train -> exe.
 add_subdirectory(util)
 add_subdirectory(geometry)
+add_subdirectory(io)
+add_subdirectory(eval)
