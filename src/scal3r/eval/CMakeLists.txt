@@ -1,5 +1,5 @@
 scal3r_add_library(NAME eval
-  SRCS statistics.cc trajectory_alignment.cc trajectory_metrics.cc
+  SRCS statistics.cc trajectory_alignment.cc trajectory_metrics.cc trajectory_evaluation.cc
   PUBLIC_DEPS scal3r::io scal3r::geometry)
 
 foreach(name statistics_test trajectory_alignment_test trajectory_metrics_test)

@@ -48,9 +48,9 @@ std::string ToString(PoseRelation relation) {
     case PoseRelation::kTranslation:
       return "translation part";
     case PoseRelation::kRotationAngleDeg:
-      return "rotation angle in degrees";
+      return "rotation angle";
     case PoseRelation::kRotationAngleRad:
-      return "rotation angle in radians";
+      return "rotation angle (rad)";
   }
   return "unknown";
 }

@@ -9,7 +9,9 @@
 namespace scal3r {
 
 void InitLogging(int verbosity) {
-  auto logger = spdlog::stderr_color_mt("scal3r");
+  // Idempotent: a second call replaces the logger (and its level).
+  auto sink = std::make_shared<spdlog::sinks::stderr_color_sink_mt>();
+  auto logger = std::make_shared<spdlog::logger>("scal3r", sink);
   logger->set_pattern("[%^%l%$] %v");
   switch (verbosity) {
     case 0:

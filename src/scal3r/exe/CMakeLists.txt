@@ -1,0 +1,19 @@
+scal3r_add_library(NAME exe_commands
+  SRCS command.cc eval.cc
+  PUBLIC_DEPS scal3r::eval scal3r::util
+  PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+add_executable(scal3r scal3r.cc)
+target_link_libraries(scal3r PRIVATE scal3r::exe_commands)
+target_compile_definitions(scal3r PRIVATE SCAL3R_VERSION="${PROJECT_VERSION}")
+scal3r_target_flags(scal3r)
+# The binary lands at build/scal3r, as the README promises.
+set_target_properties(scal3r PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${PROJECT_BINARY_DIR}")
+
+# Runs the real binary: exit codes, error messages, JSON output against evo's numbers.
+scal3r_add_test(MODULE exe NAME eval_cli_test SRCS eval_cli_test.cc
+  DEPS scal3r::util nlohmann_json::nlohmann_json)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_eval_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
+  add_dependencies(scal3r_exe_eval_cli_test scal3r)
+endif()

@@ -1,0 +1,21 @@
+// Subcommands of the scal3r binary. Each is `int RunXxx(int argc, char** argv)` where argv[0] is
+// the subcommand's own name; it parses its flags, calls the library and returns the exit code:
+// 0 success, 2 bad input or usage, 1 internal failure.
+#pragma once
+
+#include <functional>
+#include <string>
+
+namespace scal3r {
+
+constexpr int kExitSuccess = 0;
+constexpr int kExitFailure = 1;
+constexpr int kExitBadInput = 2;
+
+int RunEval(int argc, char** argv);
+
+// Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line
+// "error: ..." message, any other exception -> 1.
+int RunGuarded(const std::function<int()>& body);
+
+}  // namespace scal3r

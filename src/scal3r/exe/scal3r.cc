@@ -1,0 +1,60 @@
+// The scal3r binary: one executable, one subcommand per tool.
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "scal3r/exe/command.h"
+#include "scal3r/util/logging.h"
+
+namespace {
+
+struct Command {
+  const char* name;
+  int (*run)(int, char**);
+  const char* help;
+};
+
+const std::vector<Command>& Commands() {
+  static const std::vector<Command> commands = {
+      {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
+  };
+  return commands;
+}
+
+void PrintUsage(std::FILE* out) {
+  std::fprintf(out,
+               "scal3r %s: native Scal3R, scalable online 3D reconstruction\n\n"
+               "usage: scal3r <command> [options]   (scal3r <command> --help for its options)\n\n"
+               "commands:\n",
+               SCAL3R_VERSION);
+  for (const Command& command : Commands()) {
+    std::fprintf(out, "  %-10s %s\n", command.name, command.help);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  scal3r::InitLogging(1);
+  if (argc < 2) {
+    PrintUsage(stderr);
+    return scal3r::kExitBadInput;
+  }
+  const std::string name = argv[1];
+  if (name == "-h" || name == "--help" || name == "help") {
+    PrintUsage(stdout);
+    return scal3r::kExitSuccess;
+  }
+  if (name == "--version" || name == "version") {
+    std::printf("scal3r %s\n", SCAL3R_VERSION);
+    return scal3r::kExitSuccess;
+  }
+  for (const Command& command : Commands()) {
+    if (name == command.name) return command.run(argc - 1, argv + 1);
+  }
+  std::fprintf(stderr, "error: unknown command '%s'\n\n", name.c_str());
+  PrintUsage(stderr);
+  return scal3r::kExitBadInput;
+}
