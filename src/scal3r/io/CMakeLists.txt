@@ -1,7 +1,11 @@
 scal3r_add_library(NAME io
   SRCS trajectory.cc trajectory_io.cc association.cc
-  PUBLIC_DEPS scal3r::geometry)
+       mapped_file.cc tensor_view.cc zip_archive.cc pickle.cc checkpoint.cc safetensors.cc
+  PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json)
 
-foreach(name trajectory_io_test association_test)
+foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test)
   scal3r_add_test(MODULE io NAME ${name} SRCS ${name}.cc DEPS scal3r::io)
 endforeach()
+# Against ../shared/fixtures/checkpoints (or $SCAL3R_CHECKPOINT_FIXTURE).
+scal3r_add_test(MODULE io NAME checkpoint_fixture_test SRCS checkpoint_fixture_test.cc
+  DEPS scal3r::io)

@@ -1,5 +1,5 @@
 scal3r_add_library(NAME util
-  SRCS logging.cc file_util.cc
+  SRCS logging.cc file_util.cc sha256.cc
   PUBLIC_DEPS spdlog::spdlog)
 
 # Header-only helpers for tests (util/testing.h): knows where ../shared is.
@@ -12,3 +12,4 @@ endif()
 
 scal3r_add_test(MODULE util NAME logging_test SRCS logging_test.cc DEPS scal3r::util)
 scal3r_add_test(MODULE util NAME file_util_test SRCS file_util_test.cc DEPS scal3r::util)
+scal3r_add_test(MODULE util NAME sha256_test SRCS sha256_test.cc DEPS scal3r::util)
