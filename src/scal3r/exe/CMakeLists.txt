@@ -1,5 +1,5 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc eval.cc
+  SRCS command.cc eval.cc checkpoint.cc bench.cc
   PUBLIC_DEPS scal3r::eval scal3r::util
   PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json)
 
@@ -16,4 +16,11 @@ scal3r_add_test(MODULE exe NAME eval_cli_test SRCS eval_cli_test.cc
 if(SCAL3R_BUILD_TESTS)
   target_compile_definitions(scal3r_exe_eval_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
   add_dependencies(scal3r_exe_eval_cli_test scal3r)
+endif()
+
+scal3r_add_test(MODULE exe NAME checkpoint_cli_test SRCS checkpoint_cli_test.cc
+  DEPS scal3r::util nlohmann_json::nlohmann_json)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_checkpoint_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
+  add_dependencies(scal3r_exe_checkpoint_cli_test scal3r)
 endif()

@@ -1,7 +1,5 @@
 // Runs the scal3r binary as a user would. The evo cases come from $SCAL3R_TRAJECTORY_DATA
 // (default ../shared/data/trajectories)/expected.json; every flag is derived from the case.
-#include <sys/wait.h>
-
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
@@ -11,47 +9,20 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "scal3r/exe/cli_test_utils.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
 namespace {
 
-struct CliResult {
-  int exit_code = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string Quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) {
-    if (c == '\'') {
-      q += "'\\''";
-    } else {
-      q += c;
-    }
-  }
-  return q + "'";
-}
-
 class EvalCliTest : public ::testing::Test {
  protected:
   void SetUp() override { dir_ = testing::MakeTempDir("eval_cli"); }
   void TearDown() override { std::filesystem::remove_all(dir_); }
 
-  CliResult Run(const std::vector<std::string>& args) {
-    std::string command = Quote(SCAL3R_BINARY);
-    for (const auto& a : args) command += " " + Quote(a);
-    const auto out = dir_ / "stdout.txt";
-    const auto err = dir_ / "stderr.txt";
-    command += " > " + Quote(out.string()) + " 2> " + Quote(err.string());
-    const int status = std::system(command.c_str());
-    CliResult result;
-    result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    result.out = ReadFileToString(out);
-    result.err = ReadFileToString(err);
-    return result;
+  testing::CliResult Run(const std::vector<std::string>& args) {
+    return testing::RunScal3r(args, dir_);
   }
 
   std::filesystem::path Write(const std::string& name, const std::string& content) {
@@ -102,7 +73,7 @@ TEST_F(EvalCliTest, ReproducesEveryEvoCase) {
       args.push_back(unit == "meters" ? "m" : unit);
       if (c.value("all_pairs", false)) args.push_back("--all-pairs");
     }
-    const CliResult r = Run(args);
+    const testing::CliResult r = Run(args);
     ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("rmse"), std::string::npos) << r.out;
     const nlohmann::json got = nlohmann::json::parse(ReadFileToString(json_path));
@@ -121,7 +92,7 @@ TEST_F(EvalCliTest, MalformedFileIsOneLineErrorWithFileAndLine) {
   const std::string good = "1 0 0 0 0 1 0 0 0 0 1 0\n";
   const auto gt = Write("gt.txt", good + good + good);
   const auto bad = Write("bad.txt", good + good + "1 0 0 0 0 1 0 0 0 0 1\n");
-  const CliResult r =
+  const testing::CliResult r =
       Run({"eval", "ate", "--gt", gt.string(), "--est", bad.string(), "--format", "kitti"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(bad.string() + ":3:"), std::string::npos) << r.err;
@@ -131,7 +102,7 @@ TEST_F(EvalCliTest, MalformedFileIsOneLineErrorWithFileAndLine) {
 
 TEST_F(EvalCliTest, MissingFileNamesIt) {
   const auto gt = Write("gt.txt", "1 0 0 0 0 0 0 1\n");
-  const CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est",
+  const testing::CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est",
                            (dir_ / "nope.txt").string(), "--format", "tum"});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("nope.txt"), std::string::npos) << r.err;
@@ -160,7 +131,7 @@ TEST_F(EvalCliTest, FailedRunKeepsExistingJson) {
   const auto json = Write("result.json", "{\"keep\": true}\n");
   const auto gt = Write("gt.txt", "1 0 0 0 0 0 0 1\n");
   const auto est = Write("est.txt", "5 0 0 0 0 0 0 1\n");  // no matching stamps
-  const CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est", est.string(), "--format",
+  const testing::CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est", est.string(), "--format",
                            "tum", "--json", json.string()});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("no matching timestamps"), std::string::npos) << r.err;
@@ -176,7 +147,7 @@ TEST_F(EvalCliTest, SmallTumExampleEndToEnd) {
                          "0.001 10 0 0 0 0 0 1\n0.101 12 0 0 0 0 0 1\n"
                          "0.201 12 2 0 0 0 0 1\n0.301 10 2 1 0 0 0 1\n");
   const auto json = dir_ / "out.json";
-  const CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est", est.string(), "--format",
+  const testing::CliResult r = Run({"eval", "ate", "--gt", gt.string(), "--est", est.string(), "--format",
                            "tum", "--align", "sim3", "--json", json.string()});
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json got = nlohmann::json::parse(ReadFileToString(json));

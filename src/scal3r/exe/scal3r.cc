@@ -19,6 +19,8 @@ struct Command {
 const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
+      {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
+      {"bench", &scal3r::RunBench, "Benchmarks (checkpoint: memory-mapped loading of a multi-GB file)"},
   };
   return commands;
 }

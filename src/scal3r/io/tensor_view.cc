@@ -144,8 +144,41 @@ double TensorView::ElementAsDouble(int64_t k) const {
   return 0.0;
 }
 
+namespace {
+
+template <typename T, typename F>
+double SumContiguous(const uint8_t* p, int64_t n, F to_double) {
+  double sum = 0.0;
+  for (int64_t k = 0; k < n; ++k) sum += to_double(Load<T>(p + k * static_cast<int64_t>(sizeof(T))));
+  return sum;
+}
+
+}  // namespace
+
 double TensorView::SumFloat64() const {
   const int64_t n = numel();
+  if (n > 0 && IsContiguous()) {
+    // Fast path for whole checkpoints: the same row-major order, without index arithmetic.
+    const uint8_t* p = data();
+    switch (dtype) {
+      case DType::kFloat32:
+        return SumContiguous<float>(p, n, [](float x) { return static_cast<double>(x); });
+      case DType::kFloat16:
+        return SumContiguous<uint16_t>(p, n, HalfToDouble);
+      case DType::kBFloat16:
+        return SumContiguous<uint16_t>(p, n, BFloat16ToDouble);
+      case DType::kFloat64:
+        return SumContiguous<double>(p, n, [](double x) { return x; });
+      case DType::kInt64:
+        return SumContiguous<int64_t>(p, n, [](int64_t x) { return static_cast<double>(x); });
+      case DType::kInt32:
+        return SumContiguous<int32_t>(p, n, [](int32_t x) { return static_cast<double>(x); });
+      case DType::kUInt8:
+        return SumContiguous<uint8_t>(p, n, [](uint8_t x) { return static_cast<double>(x); });
+      case DType::kBool:
+        return SumContiguous<uint8_t>(p, n, [](uint8_t x) { return x != 0 ? 1.0 : 0.0; });
+    }
+  }
   double sum = 0.0;
   for (int64_t k = 0; k < n; ++k) sum += ElementAsDouble(k);
   return sum;

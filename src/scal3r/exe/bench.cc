@@ -1,0 +1,150 @@
+// scal3r bench <name>: benchmarks that print comparable tables, each against a baseline measured
+// in the same run.
+//
+// checkpoint: writes a multi-GB safetensors file (streamed from one reused 64 MiB buffer), then
+// loads it memory-mapped and reads one tensor, and compares time and memory with the baseline of
+// reading the whole file into RAM.
+#include <cstdio>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "scal3r/exe/command.h"
+#include "scal3r/io/checkpoint.h"
+#include "scal3r/io/safetensors.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
+
+namespace scal3r {
+namespace {
+
+double MiB(int64_t bytes) { return static_cast<double>(bytes) / (1024.0 * 1024.0); }
+
+int BenchCheckpoint(double size_gib, const std::string& dir, bool keep, const std::string& json) {
+  SCAL3R_THROW_CHECK(size_gib > 0.0 && size_gib <= 64.0)
+      << "--size-gb must be in (0, 64] (got " << size_gib << ")";
+  const std::filesystem::path folder = dir.empty() ? std::filesystem::temp_directory_path() : std::filesystem::path(dir);
+  const std::filesystem::path path = folder / "scal3r_bench_checkpoint.safetensors";
+  constexpr int64_t kRows = 4096, kCols = 4096;  // 64 MiB of float32 per tensor
+  const int64_t tensor_bytes = kRows * kCols * 4;
+  const int64_t num_tensors =
+      std::max<int64_t>(1, static_cast<int64_t>(size_gib * 1024.0 * 1024.0 * 1024.0 / tensor_bytes + 0.5));
+
+  const int64_t rss_start = CurrentRssBytes();
+  double expected_sum = 0.0;
+  double write_s = 0.0;
+  {
+    std::vector<float> buffer(static_cast<size_t>(kRows * kCols));
+    for (size_t i = 0; i < buffer.size(); ++i) {
+      buffer[i] = static_cast<float>(static_cast<int64_t>(i % 257) - 128) / 64.0f;
+      expected_sum += static_cast<double>(buffer[i]);
+    }
+    TensorView view;
+    view.shape = {kRows, kCols};
+    view.strides = {kCols, 1};
+    view.storage_data = reinterpret_cast<const uint8_t*>(buffer.data());
+    view.storage_numel = kRows * kCols;
+    std::vector<SafetensorsEntry> entries;
+    for (int64_t k = 0; k < num_tensors; ++k) {
+      entries.push_back({"blocks." + std::to_string(k) + ".weight", view});
+    }
+    const Timer timer;
+    WriteSafetensors(path, entries, {{"model", "Bench(size_gib=" + std::to_string(size_gib) + ")"}});
+    write_s = timer.ElapsedSeconds();
+  }
+  const int64_t file_bytes = static_cast<int64_t>(std::filesystem::file_size(path));
+
+  // Memory-mapped load, then one tensor read in full.
+  const int64_t rss_before_load = CurrentRssBytes();
+  Timer timer;
+  double mmap_load_s, touch_s, sum;
+  int64_t rss_after_load, rss_after_touch, peak_mmap;
+  size_t loaded_tensors;
+  {
+    const Checkpoint checkpoint = LoadCheckpoint(path);
+    mmap_load_s = timer.ElapsedSeconds();
+    rss_after_load = CurrentRssBytes();
+    loaded_tensors = checkpoint.tensors.size();
+    timer.Restart();
+    sum = checkpoint.tensors.back().view.SumFloat64();
+    touch_s = timer.ElapsedSeconds();
+    rss_after_touch = CurrentRssBytes();
+    peak_mmap = PeakRssBytes();
+  }
+  SCAL3R_CHECK(loaded_tensors == static_cast<size_t>(num_tensors)) << "tensor count";
+  SCAL3R_CHECK(sum == expected_sum) << "sum " << sum << " != " << expected_sum;
+
+  // Baseline: read the whole file into memory.
+  timer.Restart();
+  int64_t rss_after_read;
+  double read_s;
+  {
+    std::vector<char> bytes(static_cast<size_t>(file_bytes));
+    std::ifstream in(path, std::ios::binary);
+    in.read(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    SCAL3R_THROW_CHECK(in.good()) << "cannot read back " << path.string();
+    read_s = timer.ElapsedSeconds();
+    rss_after_read = CurrentRssBytes();
+  }
+  if (!keep) std::filesystem::remove(path);
+
+  std::printf("scal3r bench checkpoint: %lld tensors of 64 MiB, file %.1f MiB (%s)\n",
+              static_cast<long long>(num_tensors), MiB(file_bytes), path.c_str());
+  std::printf("  write (streamed)            %8.3f s\n", write_s);
+  std::printf("  mmap load (header + views)  %8.4f s   RSS +%8.1f MiB\n", mmap_load_s,
+              MiB(rss_after_load - rss_before_load));
+  std::printf("  read one 64 MiB tensor      %8.4f s   RSS +%8.1f MiB\n", touch_s,
+              MiB(rss_after_touch - rss_after_load));
+  std::printf("  baseline: read whole file   %8.3f s   RSS +%8.1f MiB\n", read_s,
+              MiB(rss_after_read - rss_before_load));
+  std::printf("  peak RSS up to the baseline %8.1f MiB = %.3f x file size (start %.1f MiB)\n",
+              MiB(peak_mmap), static_cast<double>(peak_mmap) / static_cast<double>(file_bytes),
+              MiB(rss_start));
+  std::printf("  ratios: load time mmap/read = %.5f, RSS growth mmap(load+tensor)/read = %.4f\n",
+              mmap_load_s / read_s,
+              static_cast<double>(rss_after_touch - rss_before_load) /
+                  static_cast<double>(std::max<int64_t>(1, rss_after_read - rss_before_load)));
+  if (!json.empty()) {
+    nlohmann::ordered_json j;
+    j["file_bytes"] = file_bytes;
+    j["tensors"] = num_tensors;
+    j["write_s"] = write_s;
+    j["mmap_load_s"] = mmap_load_s;
+    j["mmap_rss_growth_bytes"] = rss_after_touch - rss_before_load;
+    j["read_whole_file_s"] = read_s;
+    j["read_rss_growth_bytes"] = rss_after_read - rss_before_load;
+    j["peak_rss_bytes_before_baseline"] = peak_mmap;
+    WriteFileAtomically(json, j.dump(2) + "\n");
+  }
+  return kExitSuccess;
+}
+
+}  // namespace
+
+int RunBench(int argc, char** argv) {
+  CLI::App app("Benchmarks; figures are reported against a baseline measured in the same run.",
+               "scal3r bench");
+  app.require_subcommand(1);
+  double size_gib = 2.0;
+  std::string dir, json;
+  bool keep = false;
+  CLI::App* checkpoint =
+      app.add_subcommand("checkpoint", "Memory-mapped loading of a multi-GB safetensors file");
+  checkpoint->add_option("--size-gb", size_gib, "File size in GiB")->capture_default_str();
+  checkpoint->add_option("--dir", dir, "Folder for the file (default: the temp folder)");
+  checkpoint->add_flag("--keep", keep, "Keep the file");
+  checkpoint->add_option("--json", json, "Write the figures as JSON");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitSuccess : kExitBadInput;
+  }
+  return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });
+}
+
+}  // namespace scal3r
