@@ -6,6 +6,7 @@ option(SCAL3R_BUILD_TESTS "Build the GoogleTest suites and register them with ct
 option(SCAL3R_BUILD_BENCHMARKS "Build the google-benchmark binaries under benchmark/" OFF)
 option(SCAL3R_WERROR "Treat compiler warnings as errors" OFF)
 option(SCAL3R_ASAN "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(SCAL3R_BUILD_FUZZERS "Build the libFuzzer targets under fuzz/ (clang only)" OFF)
 option(SCAL3R_USE_CCACHE "Use ccache as compiler launcher when it is installed" ON)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -33,3 +34,6 @@ if(SCAL3R_BUILD_TESTS)
 endif()
 
 add_subdirectory(src)
+if(SCAL3R_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

@@ -7,6 +7,8 @@ set -euo pipefail
 packages=(
   # toolchain
   build-essential cmake ninja-build ccache pkg-config git
+  # fuzzing (scripts/fuzz.sh): clang with libFuzzer and the sanitizer runtimes; unzip for seeds
+  clang libclang-rt-14-dev unzip
   # numerics and geometry
   libeigen3-dev libceres-dev libnanoflann-dev
   # CLI, logging, config and data formats
