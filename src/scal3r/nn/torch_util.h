@@ -1,0 +1,19 @@
+// Conversions between io/ tensor views and torch::Tensor (libtorch is only used in nn/ and up).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "scal3r/io/tensor_view.h"
+
+namespace scal3r {
+namespace nn {
+
+// torch dtype of an io dtype.
+torch::Dtype TorchDtype(DType dtype);
+
+// A CPU tensor with the view's dtype, shape and values. The bytes are copied (checkpoint views
+// may be unaligned and must outlive no file), laid out contiguously.
+torch::Tensor TensorFromView(const TensorView& view);
+
+}  // namespace nn
+}  // namespace scal3r
