@@ -1,7 +1,9 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc eval.cc checkpoint.cc bench.cc
-  PUBLIC_DEPS scal3r::eval scal3r::util
+  SRCS command.cc eval.cc checkpoint.cc bench.cc bench_forward.cc
+  PUBLIC_DEPS scal3r::eval scal3r::nn scal3r::util
   PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json)
+
+target_precompile_headers(scal3r_exe_commands REUSE_FROM scal3r_nn)
 
 add_executable(scal3r scal3r.cc)
 target_link_libraries(scal3r PRIVATE scal3r::exe_commands)

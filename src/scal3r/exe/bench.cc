@@ -7,11 +7,13 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include "scal3r/exe/bench_forward.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
@@ -138,12 +140,32 @@ int RunBench(int argc, char** argv) {
   checkpoint->add_option("--dir", dir, "Folder for the file (default: the temp folder)");
   checkpoint->add_flag("--keep", keep, "Keep the file");
   checkpoint->add_option("--json", json, "Write the figures as JSON");
+
+  BenchForwardOptions forward_options;
+  forward_options.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  CLI::App* forward = app.add_subcommand(
+      "forward", "Per-frame time of the CUT3R/Scal3R model (random weights) per configuration");
+  forward->add_option("--configs", forward_options.configs, "Comma-separated: tiny, 224-linear, 512-dpt")
+      ->capture_default_str();
+  forward->add_option("--frames", forward_options.frames,
+                      "Frames per config (default: tiny 20, 224-linear 2, 512-dpt 1; the first of "
+                      "several is a warm-up)");
+  forward->add_option("--height", forward_options.height, "Frame height (multiple of 16)");
+  forward->add_option("--width", forward_options.width, "Frame width (multiple of 16)");
+  forward->add_option("--threads", forward_options.threads, "Intra-op threads (default: all cores)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  forward->add_option("--device", forward_options.device, "cpu or cuda")
+      ->check(CLI::IsMember({"cpu", "cuda"}))
+      ->capture_default_str();
+  forward->add_option("--json", forward_options.json, "Write the figures as JSON");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? kExitSuccess : kExitBadInput;
   }
+  if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });
 }
 

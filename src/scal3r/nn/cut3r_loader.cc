@@ -150,6 +150,7 @@ LoadedCut3r LoadCut3r(const Checkpoint& checkpoint, const Cut3rLoadOptions& opti
     }
   }
   LoadStateDictStrict(*loaded.model, tensors, /*ignore=*/{}, fallback, &loaded.copied_keys);
+  loaded.model->SetRopeIdentityForNegative(options.rope_identity_for_negative);
   loaded.model->to(options.device);
   loaded.model->eval();
   for (auto& p : loaded.model->parameters()) p.set_requires_grad(false);

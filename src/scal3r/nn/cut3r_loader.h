@@ -20,6 +20,9 @@ struct Cut3rLoadOptions {
   // Use this model string instead of the checkpoint's (e.g. for a safetensors file without one).
   std::string model_string;
   torch::Device device = torch::kCPU;
+  // Leave negative RoPE positions unrotated (Scal3R's pure-PyTorch fallback) instead of the
+  // compiled kernel's rotation by a negative angle (the default, which the fixtures use).
+  bool rope_identity_for_negative = false;
 };
 
 struct LoadedCut3r {

@@ -4,6 +4,7 @@
 #include <regex>
 
 #include "scal3r/nn/model_string.h"
+#include "scal3r/util/process_stats.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -357,12 +358,17 @@ torch::Tensor Cut3rModelImpl::RelativePosesFromRaw(const torch::Tensor& raw9) {
 Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const torch::Tensor& state,
                                               const torch::Tensor& mem, bool use_pose_token,
                                               const std::vector<torch::Tensor>& reference_tokens,
-                                              bool record_intermediates) {
+                                              bool record_intermediates, Cut3rTimings* timings) {
   Cut3rFrameOutput out;
+  Timer timer;
   const int64_t B = image.size(0), H = image.size(2), W = image.size(3);
   const int64_t D = config.dec_embed_dim;
   const auto [F, ppos] = Encode(image);
   const int64_t N = F.size(1);
+  if (timings != nullptr) {
+    timings->encoder_s = timer.ElapsedSeconds();
+    timer.Restart();
+  }
   const torch::Tensor g = F.mean(1, true);  // [B, 1, Ce]
   const torch::Tensor camera_in =
       use_pose_token ? pose_token.expand({B, 1, D}) : pose_retriever->Inquire(g, mem);
@@ -420,6 +426,10 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
   out.new_mem = pose_retriever->UpdateMemory(mem.expand({B, mem.size(1), mem.size(2)}), g,
                                              x.narrow(1, 0, 1));
 
+  if (timings != nullptr) {
+    timings->decoder_s = timer.ElapsedSeconds();
+    timer.Restart();
+  }
   const int64_t h1 = config.dec_depth * 2 / 4, h2 = config.dec_depth * 3 / 4;
   const std::vector<torch::Tensor> hooks = {F, xs[static_cast<size_t>(h1 - 1)].narrow(1, 1, N),
                                             xs[static_cast<size_t>(h2 - 1)].narrow(1, 1, N),
@@ -435,7 +445,13 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
     out.rel_pose_raw9 = torch::zeros({B, 0, 9}, image.options());
     out.relative_poses = torch::zeros({B, 0, 4, 4}, image.options());
   }
+  if (timings != nullptr) timings->head_s = timer.ElapsedSeconds();
   return out;
+}
+
+void Cut3rModelImpl::SetRopeIdentityForNegative(bool identity) {
+  rope.identity_for_negative = identity;
+  downstream_head->rope.identity_for_negative = identity;
 }
 
 }  // namespace nn

@@ -135,6 +135,14 @@ struct Cut3rFrameOutput {
   std::vector<torch::Tensor> dec_img, dec_state;
 };
 
+// Wall-clock seconds spent in each part of ForwardFrame (CPU timing; on CUDA, kernels are
+// asynchronous and the split is only indicative).
+struct Cut3rTimings {
+  double encoder_s = 0.0;
+  double decoder_s = 0.0;  // queries, both decoders, pose memory read and write
+  double head_s = 0.0;     // DPT / linear heads, pose heads
+};
+
 class Cut3rModelImpl : public torch::nn::Module {
  public:
   explicit Cut3rModelImpl(const Cut3rConfig& config);
@@ -150,9 +158,13 @@ class Cut3rModelImpl : public torch::nn::Module {
   Cut3rFrameOutput ForwardFrame(const torch::Tensor& image, const torch::Tensor& state,
                                 const torch::Tensor& mem, bool use_pose_token,
                                 const std::vector<torch::Tensor>& reference_tokens,
-                                bool record_intermediates = false);
+                                bool record_intermediates = false,
+                                Cut3rTimings* timings = nullptr);
   // cur_from_ref 4x4 poses from raw head outputs [B, K, 9] (row-wise Gram-Schmidt).
   static torch::Tensor RelativePosesFromRaw(const torch::Tensor& raw9);
+
+  // RoPE semantics for negative positions (camera token, queries) in every attention.
+  void SetRopeIdentityForNegative(bool identity);
 
   Cut3rConfig config;
   RopeOptions rope;

@@ -1,0 +1,183 @@
+// scal3r bench forward: per-frame time of encoder, decoder and heads of the CUT3R / Scal3R model
+// with random weights, for the tiny, 224-linear and 512-DPT configurations, next to the sgemm
+// GFLOP/s measured in the same process (the yardstick to compare machines and builds).
+#include <cstdio>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <torch/torch.h>
+
+#include "scal3r/exe/bench_forward.h"
+#include "scal3r/nn/cut3r_model.h"
+#include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
+
+namespace scal3r {
+namespace {
+
+struct BenchConfig {
+  std::string name;
+  std::string model_string;
+  int64_t height, width;
+  int default_frames;
+  bool tiny_dpt;  // reduced DPT widths (as the parity fixture)
+};
+
+const std::vector<BenchConfig>& Configs() {
+  static const std::vector<BenchConfig> configs = {
+      {"tiny",
+       "ARCroco3DStereo(ARCroco3DStereoConfig(state_size=32, state_pe='2d', pos_embed='RoPE100', "
+       "rgb_head=True, pose_head=True, head_type='dpt', output_mode='pts3d+pose+relative_pose', "
+       "enc_embed_dim=32, enc_depth=2, enc_num_heads=2, dec_embed_dim=24, dec_depth=4, "
+       "dec_num_heads=3, num_prompt_tokens=1, use_mask_attention=True, state_dec_num_heads=2, "
+       "local_mem_size=16))",
+       64, 96, 20, true},
+      {"224-linear",
+       "ARCroco3DStereo(ARCroco3DStereoConfig(state_size=768, state_pe='2d', pos_embed='RoPE100', "
+       "rgb_head=True, pose_head=True, img_size=(224, 224), head_type='linear', "
+       "output_mode='pts3d+pose', depth_mode=('exp', -inf, inf), conf_mode=('exp', 1, inf), "
+       "pose_mode=('exp', -inf, inf), enc_embed_dim=1024, enc_depth=24, enc_num_heads=16, "
+       "dec_embed_dim=768, dec_depth=12, dec_num_heads=12, landscape_only=False))",
+       224, 224, 2, false},
+      {"512-dpt",
+       "ARCroco3DStereo(ARCroco3DStereoConfig(freeze='encoder_and_decoder_and_head', "
+       "state_size=768, state_pe='2d', pos_embed='RoPE100', rgb_head=True, pose_head=True, "
+       "img_size=(512, 512), head_type='dpt', output_mode='pts3d+pose+relative_pose', "
+       "depth_mode=('exp', -inf, inf), conf_mode=('exp', 1, inf), pose_mode=('exp', -inf, inf), "
+       "enc_embed_dim=1024, enc_depth=24, enc_num_heads=16, dec_embed_dim=768, dec_depth=12, "
+       "dec_num_heads=12, landscape_only=False, num_prompt_tokens=1, use_mask_attention=True))",
+       384, 512, 1, false},
+  };
+  return configs;
+}
+
+double SgemmGflops(const torch::Device& device) {
+  const int64_t n = 1024;
+  const torch::Tensor a = torch::randn({n, n}, torch::TensorOptions().device(device));
+  const torch::Tensor b = torch::randn({n, n}, torch::TensorOptions().device(device));
+  torch::Tensor c = torch::mm(a, b);  // warm-up
+  const int reps = 10;
+  Timer timer;
+  for (int k = 0; k < reps; ++k) c = torch::mm(a, b);
+  (void)c.sum().item<float>();
+  return 2.0 * n * n * n * reps / timer.ElapsedSeconds() / 1e9;
+}
+
+}  // namespace
+
+int BenchForward(const BenchForwardOptions& options) {
+  const torch::Device device(options.device);
+  torch::set_num_threads(options.threads);
+  const double gflops = SgemmGflops(device);
+  std::printf("scal3r bench forward: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
+              options.device.c_str(), options.threads, gflops);
+  std::printf("%-11s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params",
+              "build_s", "encoder_ms", "decoder_ms", "heads_ms", "total_ms", "frames/s",
+              "GFLOP/s*s", "peak_MiB");
+  nlohmann::ordered_json json;
+  json["device"] = options.device;
+  json["threads"] = options.threads;
+  json["sgemm_gflops"] = gflops;
+  std::vector<std::string> wanted;
+  {
+    std::stringstream ss(options.configs);
+    std::string item;
+    while (std::getline(ss, item, ',')) wanted.push_back(item);
+  }
+  for (const std::string& name : wanted) {
+    const BenchConfig* config = nullptr;
+    for (const BenchConfig& c : Configs()) {
+      if (c.name == name) config = &c;
+    }
+    SCAL3R_THROW_CHECK(config != nullptr)
+        << "unknown benchmark config '" << name << "' (expected tiny, 224-linear, 512-dpt)";
+    const int frames = options.frames > 0 ? options.frames : config->default_frames;
+    const int64_t height = options.height > 0 ? options.height : config->height;
+    const int64_t width = options.width > 0 ? options.width : config->width;
+
+    torch::manual_seed(0);
+    Timer build_timer;
+    nn::Cut3rConfig model_config = nn::Cut3rConfig::FromModelString(config->model_string);
+    if (config->tiny_dpt) {
+      model_config.dpt_layer_dims = {8, 16, 24, 32};
+      model_config.dpt_feature_dim = 16;
+      model_config.dpt_head_dim = 8;
+      model_config.dpt_last_dim = 8;
+    }
+    nn::Cut3rModel model(model_config);
+    model->eval();
+    model->to(device);
+    const double build_s = build_timer.ElapsedSeconds();
+    int64_t params = 0;
+    for (const auto& p : model->parameters()) params += p.numel();
+
+    nn::Cut3rStream stream(model);
+    const torch::Tensor image =
+        torch::rand({1, 3, height, width}, torch::TensorOptions().device(device)) * 2 - 1;
+    std::vector<torch::Tensor> tokens;
+    nn::Cut3rTimings sum;
+    int timed = 0;
+    Timer total_timer;
+    double total_s = 0.0;
+    for (int f = 0; f < frames; ++f) {
+      // Up to 4 references, the most recent first, as Scal3R queries them.
+      std::vector<torch::Tensor> refs;
+      if (model_config.relative_pose) {
+        for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
+      }
+      nn::Cut3rTimings t;
+      Timer frame_timer;
+      {
+        c10::InferenceMode guard;
+        const nn::Cut3rFrameOutput out = model->ForwardFrame(image, stream.state(), stream.memory(),
+                                                             f == 0, refs, false, &t);
+        tokens.push_back(out.camera_token);
+        (void)out.head.pts3d_in_self_view.sum().item<float>();  // wait for the device
+      }
+      const double frame_s = frame_timer.ElapsedSeconds();
+      // The first frame is a warm-up when there are several.
+      if (frames == 1 || f > 0) {
+        sum.encoder_s += t.encoder_s;
+        sum.decoder_s += t.decoder_s;
+        sum.head_s += t.head_s;
+        total_s += frame_s;
+        ++timed;
+      }
+    }
+    (void)total_timer;
+    const double n = static_cast<double>(timed);
+    const double per_frame_s = total_s / n;
+    const double peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
+    char frame[32];
+    std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height),
+                  static_cast<long long>(width));
+    std::printf("%-11s %9s %7.1fM %7.1f %10.1f %10.1f %10.1f %10.1f %9.3f %9.1f %9.0f\n",
+                name.c_str(), frame, static_cast<double>(params) / 1e6, build_s,
+                1e3 * sum.encoder_s / n, 1e3 * sum.decoder_s / n, 1e3 * sum.head_s / n,
+                1e3 * per_frame_s, 1.0 / per_frame_s, gflops * per_frame_s, peak_mib);
+    nlohmann::ordered_json entry;
+    entry["frame_hw"] = {height, width};
+    entry["params"] = params;
+    entry["frames_timed"] = timed;
+    entry["build_s"] = build_s;
+    entry["encoder_ms"] = 1e3 * sum.encoder_s / n;
+    entry["decoder_ms"] = 1e3 * sum.decoder_s / n;
+    entry["heads_ms"] = 1e3 * sum.head_s / n;
+    entry["frame_ms"] = 1e3 * per_frame_s;
+    entry["frames_per_s"] = 1.0 / per_frame_s;
+    entry["frame_cost_in_sgemm_gflop"] = gflops * per_frame_s;
+    entry["peak_rss_mib"] = peak_mib;
+    json["configs"][name] = entry;
+  }
+  std::printf("(GFLOP/s*s: one frame's time expressed as sgemm work, comparable across machines; "
+              "peak_MiB is the process peak so far)\n");
+  if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
+  return 0;
+}
+
+}  // namespace scal3r
