@@ -7,12 +7,13 @@ target_precompile_headers(scal3r_nn PRIVATE <torch/torch.h>)
 
 scal3r_add_test(MODULE nn NAME model_string_test SRCS model_string_test.cc DEPS scal3r::nn)
 scal3r_add_test(MODULE nn NAME layers_test SRCS layers_test.cc DEPS scal3r::nn)
+scal3r_add_test(MODULE nn NAME cut3r_loader_test SRCS cut3r_loader_test.cc DEPS scal3r::nn)
 # Parity with the reference on ../shared/fixtures/cut3r_tiny (or $SCAL3R_CUT3R_FIXTURE).
 scal3r_add_test(MODULE nn NAME cut3r_parity_test SRCS cut3r_parity_test.cc DEPS scal3r::nn)
 # The full configurations' key -> shape lists (../shared/fixtures/manifests, or $SCAL3R_MANIFESTS).
 scal3r_add_test(MODULE nn NAME cut3r_manifest_test SRCS cut3r_manifest_test.cc
   DEPS scal3r::nn nlohmann_json::nlohmann_json)
-foreach(t model_string_test layers_test cut3r_parity_test cut3r_manifest_test)
+foreach(t model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test)
   if(TARGET scal3r_nn_${t})
     target_precompile_headers(scal3r_nn_${t} REUSE_FROM scal3r_nn)
   endif()
