@@ -10,7 +10,7 @@ packages=(
   # fuzzing (scripts/fuzz.sh): clang with libFuzzer and the sanitizer runtimes; unzip for seeds
   clang libclang-rt-14-dev unzip
   # numerics and geometry
-  libeigen3-dev libceres-dev libnanoflann-dev
+  libeigen3-dev libceres-dev libsuitesparse-dev libnanoflann-dev
   # CLI, logging, config and data formats
   libcli11-dev libspdlog-dev libfmt-dev nlohmann-json3-dev libyaml-cpp-dev
   # testing and benchmarking

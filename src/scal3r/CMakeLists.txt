@@ -2,6 +2,7 @@
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
+add_subdirectory(backend)
 add_subdirectory(eval)
 add_subdirectory(nn)
 add_subdirectory(exe)

@@ -1,6 +1,7 @@
 scal3r_add_library(NAME io
   SRCS trajectory.cc trajectory_io.cc association.cc
        mapped_file.cc tensor_view.cc zip_archive.cc pickle.cc checkpoint.cc safetensors.cc
+       g2o_io.cc
   PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json)
 
 foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test)
