@@ -1,0 +1,120 @@
+// The online pose-graph optimizer that replaces the reference's iSAM2 (docs/backend.md).
+//
+// Usage pattern of the reference: insert a node with its factors, update, read back the estimates
+// of some nodes (the reference buffer), and optimise everything to convergence at the end.
+// Per update the cost is bounded: a Levenberg-Marquardt solve over a window of the most recent
+// nodes (older nodes held at their estimates). Global consistency comes from full solves in a
+// background thread, scheduled after loop edges (and every `global_every` updates); their result is
+// applied at the start of a later update, and nodes added meanwhile are moved along with the
+// correction of the last node the solve saw. Finalize() waits for the worker and solves the whole
+// graph to convergence.
+#pragma once
+
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include "scal3r/backend/pose_graph.h"
+#include "scal3r/backend/pose_graph_optimizer.h"
+
+namespace scal3r {
+
+struct OnlinePoseGraphOptions {
+  // Most recent nodes re-optimised at every update. >= 1.
+  int window_size = 10;
+  // A factor whose nodes were inserted more than this many updates apart is a loop edge and
+  // schedules a global solve. >= 1.
+  int loop_gap = 50;
+  // Also schedule a global solve every this many updates; 0 disables. >= 0.
+  int global_every = 1000;
+  // Run global solves in a background thread (false: synchronously, inside Update).
+  bool background = true;
+  // Add the reference's weak prior (sigma 0.5 rad / 2.0) to a node that got no factor.
+  bool weak_prior_for_isolated_nodes = true;
+  PoseGraphOptimizerOptions window = WindowDefaults();
+  PoseGraphOptimizerOptions global = GlobalDefaults();
+  PoseGraphOptimizerOptions finalize;  // to convergence
+
+  bool Check() const;
+  static PoseGraphOptimizerOptions WindowDefaults();
+  static PoseGraphOptimizerOptions GlobalDefaults();
+};
+
+struct OnlineUpdateResult {
+  int factors_added = 0;      // factors that entered the graph in this update (queued ones too)
+  bool global_applied = false;
+  bool global_scheduled = false;
+  PoseGraphOptimizerSummary window;
+};
+
+class OnlinePoseGraph {
+ public:
+  explicit OnlinePoseGraph(const OnlinePoseGraphOptions& options);
+  ~OnlinePoseGraph();
+  OnlinePoseGraph(const OnlinePoseGraph&) = delete;
+  OnlinePoseGraph& operator=(const OnlinePoseGraph&) = delete;
+
+  // Inserts node `id` (new) with `initial` and the factors that arrived with it. A factor whose
+  // other node does not exist yet is queued and enters when that node is inserted. The first
+  // node is held fixed by global solves; give it an anchor prior as the reference does.
+  OnlineUpdateResult Update(node_t id, const Rigid3d& initial,
+                            const std::vector<PoseGraphFactor>& factors);
+
+  // Current estimate of a node (throws for unknown ids).
+  const Rigid3d& Estimate(node_t id) const;
+  const std::map<node_t, Rigid3d>& estimates() const { return values_; }
+  const std::vector<node_t>& insertion_order() const { return order_; }
+  size_t num_factors() const { return factors_.size(); }
+  int num_global_solves_applied() const { return globals_applied_; }
+  // Total cost (sum of factor costs) of the current estimates.
+  double Cost() const;
+  // The graph as a PoseGraph (copies).
+  PoseGraph ToPoseGraph() const;
+
+  // Waits for background work, applies it, then solves the whole graph to convergence (first
+  // node fixed).
+  PoseGraphOptimizerSummary Finalize();
+
+ private:
+  struct Job {
+    std::map<node_t, Rigid3d> values;
+    std::vector<const PoseGraphFactor*> factors;
+    node_t first_node = 0;  // held fixed
+    node_t last_node = 0;
+  };
+  struct Result {
+    std::map<node_t, Rigid3d> values;
+    node_t last_node = 0;
+  };
+
+  void AddFactor(const PoseGraphFactor& factor);
+  Job MakeJob() const;
+  void ApplyResult(Result result);
+  void WorkerLoop();
+
+  OnlinePoseGraphOptions options_;
+  std::deque<PoseGraphFactor> factors_;  // stable addresses: the worker reads them by pointer
+  std::unordered_map<node_t, std::vector<const PoseGraphFactor*>> factors_of_node_;
+  std::unordered_map<node_t, size_t> position_;
+  std::vector<node_t> order_;
+  std::map<node_t, Rigid3d> values_;
+  std::vector<PoseGraphFactor> queued_;
+  bool want_global_ = false;
+  int updates_since_global_ = 0;
+  int globals_applied_ = 0;
+
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::optional<Job> job_;
+  std::optional<Result> result_;
+  bool busy_ = false;
+  bool stop_ = false;
+  std::thread worker_;
+};
+
+}  // namespace scal3r

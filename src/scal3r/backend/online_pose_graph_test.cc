@@ -1,0 +1,110 @@
+#include "scal3r/backend/online_pose_graph.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "scal3r/backend/scal3r_factors.h"
+#include "scal3r/geometry/lie_group_test_utils.h"
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+namespace {
+
+// A circle driven twice: K = 4 noisy relative poses per frame, loop edges on the second lap.
+struct Stream {
+  std::vector<Rigid3d> truth;
+  std::vector<std::vector<PoseGraphFactor>> factors;  // per frame
+  std::vector<Rigid3d> measured_step;                 // frame t from t-1 (for chaining)
+};
+
+Stream MakeStream(int n, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  Stream s;
+  for (int t = 0; t < n; ++t) {
+    const double angle = 2.0 * M_PI * t / (n / 2.0);
+    s.truth.push_back(Rigid3d(SO3d::Exp(Eigen::Vector3d(0, 0, angle)),
+                              Eigen::Vector3d(10 * std::cos(angle), 10 * std::sin(angle), 0.01 * t)));
+  }
+  const auto measure = [&](int r, int t) {
+    Vector6d xi;
+    for (int k = 0; k < 6; ++k) xi(k) = noise(rng) * (k < 3 ? 0.003 : 0.03);
+    return (s.truth[static_cast<size_t>(t)].Inverse() * s.truth[static_cast<size_t>(r)]) * Rigid3d::Exp(xi);
+  };
+  s.factors.resize(static_cast<size_t>(n));
+  s.measured_step.resize(static_cast<size_t>(n));
+  s.factors[0].push_back(AnchorPrior(0, s.truth[0]));
+  for (int t = 1; t < n; ++t) {
+    for (int r = std::max(0, t - 4); r < t; ++r) {
+      const Rigid3d cur_from_ref = measure(r, t);
+      if (r == t - 1) s.measured_step[static_cast<size_t>(t)] = cur_from_ref;
+      s.factors[static_cast<size_t>(t)].push_back(RelativePoseFactor(r, t, cur_from_ref));
+    }
+    if (t >= n / 2 && t % 5 == 0) {
+      const auto loop = LoopFactor(t - n / 2, t, measure(t - n / 2, t));
+      if (loop) s.factors[static_cast<size_t>(t)].push_back(*loop);
+    }
+  }
+  return s;
+}
+
+double MeanError(const std::map<node_t, Rigid3d>& values, const Stream& s) {
+  double sum = 0.0;
+  for (const auto& [id, x] : values) sum += (x.translation() - s.truth[static_cast<size_t>(id)].translation()).norm();
+  return sum / static_cast<double>(values.size());
+}
+
+void RunStream(bool background) {
+  const int n = 200;
+  const Stream s = MakeStream(n, 41);
+  OnlinePoseGraphOptions options;
+  options.background = background;
+  options.loop_gap = 20;
+  OnlinePoseGraph online(options);
+  std::vector<Rigid3d> chain;
+  double online_error = 0.0;
+  for (int t = 0; t < n; ++t) {
+    const Rigid3d initial = t == 0 ? s.truth[0] : online.Estimate(t - 1) * s.measured_step[static_cast<size_t>(t)].Inverse();
+    chain.push_back(t == 0 ? s.truth[0] : chain.back() * s.measured_step[static_cast<size_t>(t)].Inverse());
+    online.Update(t, initial, s.factors[static_cast<size_t>(t)]);
+    online_error += (online.Estimate(t).translation() - s.truth[static_cast<size_t>(t)].translation()).norm();
+  }
+  double chain_error = 0.0;
+  for (int t = 0; t < n; ++t) chain_error += (chain[static_cast<size_t>(t)].translation() - s.truth[static_cast<size_t>(t)].translation()).norm();
+  EXPECT_LT(online_error, 0.5 * chain_error);
+
+  const PoseGraphOptimizerSummary final_summary = online.Finalize();
+  EXPECT_TRUE(final_summary.converged) << final_summary.message;
+  // Finalize reaches the batch optimum of the same graph from the chained start.
+  PoseGraph batch = online.ToPoseGraph();
+  for (int t = 0; t < n; ++t) batch.SetNode(t, chain[static_cast<size_t>(t)]);
+  const auto batch_summary = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&batch, {0});
+  EXPECT_NEAR(final_summary.final_cost, batch_summary.final_cost, 1e-6 * batch_summary.final_cost);
+  EXPECT_NEAR(online.Cost(), final_summary.final_cost, 1e-9 * final_summary.final_cost);
+  EXPECT_LT(MeanError(online.estimates(), s), 0.5);
+  EXPECT_GE(online.num_global_solves_applied(), background ? 0 : 1);
+}
+
+TEST(OnlinePoseGraph, SynchronousGlobalSolves) { RunStream(false); }
+TEST(OnlinePoseGraph, BackgroundGlobalSolves) { RunStream(true); }
+
+TEST(OnlinePoseGraph, QueuesFactorsAndAddsWeakPriors) {
+  OnlinePoseGraphOptions options;
+  options.background = false;
+  OnlinePoseGraph online(options);
+  online.Update(0, Rigid3d(), {AnchorPrior(0, Rigid3d())});
+  // Node 2's factor to node 1 arrives before node 1 exists.
+  const Rigid3d step(SO3d(), Eigen::Vector3d(1, 0, 0));
+  const auto r1 = online.Update(2, Rigid3d(SO3d(), Eigen::Vector3d(2, 0, 0)),
+                                {RelativePoseFactor(1, 2, step.Inverse())});
+  EXPECT_EQ(r1.factors_added, 1);  // only the weak prior: the edge waits for node 1
+  const auto r2 = online.Update(1, Rigid3d(SO3d(), Eigen::Vector3d(1, 0, 0)),
+                                {RelativePoseFactor(0, 1, step.Inverse())});
+  EXPECT_EQ(r2.factors_added, 2);  // its own edge and the queued one
+  EXPECT_EQ(online.num_factors(), 4u);
+  EXPECT_THROW(online.Update(1, Rigid3d(), {}), Error);
+}
+
+}  // namespace
+}  // namespace scal3r
