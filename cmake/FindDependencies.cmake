@@ -8,6 +8,7 @@ find_package(nlohmann_json 3.9 REQUIRED)
 find_package(Threads REQUIRED)
 # libtorch: Debian's libtorch-dev (CPU) by default; -DTorch_DIR=... selects another build (CUDA).
 find_package(Torch REQUIRED)
+find_package(Ceres 2.1 REQUIRED)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -49,7 +49,27 @@ void OnlinePoseGraph::AddFactor(const PoseGraphFactor& factor) {
   factors_of_node_[f->a].push_back(f);
   if (f->b != f->a) factors_of_node_[f->b].push_back(f);
   const size_t pa = position_.at(f->a), pb = position_.at(f->b);
-  if ((pa > pb ? pa - pb : pb - pa) > static_cast<size_t>(options_.loop_gap)) want_global_ = true;
+  if ((pa > pb ? pa - pb : pb - pa) > static_cast<size_t>(options_.loop_gap)) {
+    want_global_ = true;
+    if (f->kind == PoseGraphFactor::Kind::kBetween) new_loops_.push_back(f);
+  }
+}
+
+void OnlinePoseGraph::DistributeLoopCorrection(const PoseGraphFactor& loop) {
+  // Older end r, newer end t; the loop says x_t = x_r * r_from_t.
+  const bool a_older = position_.at(loop.a) < position_.at(loop.b);
+  const node_t r = a_older ? loop.a : loop.b;
+  const node_t t = a_older ? loop.b : loop.a;
+  const Rigid3d r_from_t = a_older ? loop.measured : loop.measured.Inverse();
+  const Rigid3d target = values_.at(r) * r_from_t;
+  const Vector6d xi = (target * values_.at(t).Inverse()).Log();  // world-frame correction
+  const size_t pr = position_.at(r), pt = position_.at(t);
+  for (size_t k = pr + 1; k < order_.size(); ++k) {
+    const double alpha = k >= pt ? 1.0 : static_cast<double>(k - pr) / static_cast<double>(pt - pr);
+    Rigid3d& x = values_.at(order_[k]);
+    x = Rigid3d::Exp(alpha * xi) * x;
+  }
+  ++generation_;
 }
 
 OnlinePoseGraph::Job OnlinePoseGraph::MakeJob() const {
@@ -59,6 +79,7 @@ OnlinePoseGraph::Job OnlinePoseGraph::MakeJob() const {
   for (const PoseGraphFactor& f : factors_) job.factors.push_back(&f);
   job.first_node = order_.front();
   job.last_node = order_.back();
+  job.generation = generation_;
   return job;
 }
 
@@ -94,7 +115,7 @@ void OnlinePoseGraph::WorkerLoop() {
     PoseGraphOptimizer(options_.global).Optimize(&job.values, job.factors, variables);
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      result_ = Result{std::move(job.values), job.last_node};
+      result_ = Result{std::move(job.values), job.last_node, job.generation};
       busy_ = false;
     }
     cv_.notify_all();
@@ -112,9 +133,13 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       std::lock_guard<std::mutex> lock(mutex_);
       result.swap(result_);
     }
-    if (result.has_value()) {
+    // A solve that started before the latest loop correction would undo it: drop it (a newer
+    // one is scheduled below).
+    if (result.has_value() && result->generation == generation_) {
       ApplyResult(std::move(*result));
       out.global_applied = true;
+    } else if (result.has_value()) {
+      want_global_ = true;
     }
   }
   values_[id] = initial;
@@ -151,6 +176,10 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
     AddFactor(WeakPrior(id, initial));
     ++out.factors_added;
   }
+  if (options_.distribute_loop_corrections) {
+    for (const PoseGraphFactor* loop : new_loops_) DistributeLoopCorrection(*loop);
+  }
+  new_loops_.clear();
 
   // Window solve over the most recent nodes.
   const size_t w = std::min<size_t>(static_cast<size_t>(options_.window_size), order_.size());
@@ -187,7 +216,7 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       Job job = MakeJob();
       std::vector<node_t> variables(order_.begin() + 1, order_.end());
       PoseGraphOptimizer(options_.global).Optimize(&job.values, job.factors, variables);
-      ApplyResult(Result{std::move(job.values), job.last_node});
+      ApplyResult(Result{std::move(job.values), job.last_node, job.generation});
       want_global_ = false;
       updates_since_global_ = 0;
       out.global_scheduled = out.global_applied = true;
@@ -223,7 +252,7 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
       Result result = std::move(*result_);
       result_.reset();
       lock.unlock();
-      ApplyResult(std::move(result));
+      if (result.generation == generation_) ApplyResult(std::move(result));
     }
   }
   std::vector<const PoseGraphFactor*> all;

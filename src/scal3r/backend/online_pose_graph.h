@@ -34,6 +34,10 @@ struct OnlinePoseGraphOptions {
   int global_every = 1000;
   // Run global solves in a background thread (false: synchronously, inside Update).
   bool background = true;
+  // On a loop edge to an old node, spread the loop's correction of the newest node along the
+  // nodes in between (linearly in the tangent space), at once and in O(loop length); the global
+  // solve then refines it.
+  bool distribute_loop_corrections = true;
   // Add the reference's weak prior (sigma 0.5 rad / 2.0) to a node that got no factor.
   bool weak_prior_for_isolated_nodes = true;
   PoseGraphOptimizerOptions window = WindowDefaults();
@@ -86,13 +90,16 @@ class OnlinePoseGraph {
     std::vector<const PoseGraphFactor*> factors;
     node_t first_node = 0;  // held fixed
     node_t last_node = 0;
+    int generation = 0;     // loop corrections applied before the job was made
   };
   struct Result {
     std::map<node_t, Rigid3d> values;
     node_t last_node = 0;
+    int generation = 0;
   };
 
   void AddFactor(const PoseGraphFactor& factor);
+  void DistributeLoopCorrection(const PoseGraphFactor& loop);
   Job MakeJob() const;
   void ApplyResult(Result result);
   void WorkerLoop();
@@ -107,6 +114,8 @@ class OnlinePoseGraph {
   bool want_global_ = false;
   int updates_since_global_ = 0;
   int globals_applied_ = 0;
+  int generation_ = 0;
+  std::vector<const PoseGraphFactor*> new_loops_;
 
   std::mutex mutex_;
   std::condition_variable cv_;

@@ -100,7 +100,7 @@ class SparseSolver {
     H_.resize(6 * p.num_vars, 6 * p.num_vars);
     H_.setFromTriplets(triplets.begin(), triplets.end());
     H_.makeCompressed();
-    // Where each block starts in the value array, per column: value index of (row, col).
+    FindDiagonal();
     solver_.analyzePattern(H_);
   }
 
@@ -121,16 +121,29 @@ class SparseSolver {
     diagonal_ = H_.diagonal();
   }
 
+  // Pointers to the diagonal entries of H_ (found once; the pattern never changes).
+  void FindDiagonal() {
+    diagonal_index_.resize(H_.cols());
+    for (int col = 0; col < H_.cols(); ++col) {
+      const int* rows = H_.innerIndexPtr() + H_.outerIndexPtr()[col];
+      const int count = H_.outerIndexPtr()[col + 1] - H_.outerIndexPtr()[col];
+      diagonal_index_[col] = H_.outerIndexPtr()[col] +
+                             static_cast<int>(std::lower_bound(rows, rows + count, col) - rows);
+    }
+  }
+
   // Solves (H + lambda diag(H)) x = -g; false if the factorisation fails.
   bool Solve(double lambda, const Eigen::VectorXd& g, Eigen::VectorXd* x) {
-    SparseMatrix damped = H_;
-    for (int k = 0; k < damped.cols(); ++k) {
-      damped.coeffRef(k, k) += lambda * std::clamp(diagonal_(k), 1e-6, 1e32);
+    // Damp in place and restore afterwards (no copy of the matrix).
+    double* values = H_.valuePtr();
+    for (int k = 0; k < H_.cols(); ++k) {
+      values[diagonal_index_[k]] = diagonal_(k) + lambda * std::clamp(diagonal_(k), 1e-6, 1e32);
     }
-    solver_.factorize(damped);
-    if (solver_.info() != Eigen::Success) return false;
-    *x = -solver_.solve(g);
-    return solver_.info() == Eigen::Success && x->allFinite();
+    solver_.factorize(H_);
+    const bool ok = solver_.info() == Eigen::Success;
+    if (ok) *x = -solver_.solve(g);
+    for (int k = 0; k < H_.cols(); ++k) values[diagonal_index_[k]] = diagonal_(k);
+    return ok && solver_.info() == Eigen::Success && x->allFinite();
   }
 
   // delta^T H delta with H symmetric (stored lower).
@@ -141,6 +154,7 @@ class SparseSolver {
  private:
   SparseMatrix H_;
   Eigen::VectorXd diagonal_;
+  std::vector<int> diagonal_index_;
   Eigen::CholmodSupernodalLLT<SparseMatrix, Eigen::Lower> solver_;
 };
 

@@ -1,7 +1,7 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc eval.cc checkpoint.cc bench.cc bench_forward.cc
-  PUBLIC_DEPS scal3r::eval scal3r::nn scal3r::util
-  PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json)
+  SRCS command.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc
+  PUBLIC_DEPS scal3r::eval scal3r::backend scal3r::nn scal3r::util
+  PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json Ceres::ceres)
 
 target_precompile_headers(scal3r_exe_commands REUSE_FROM scal3r_nn)
 

@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "scal3r/exe/bench_forward.h"
+#include "scal3r/exe/bench_pgo.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
@@ -159,12 +160,28 @@ int RunBench(int argc, char** argv) {
       ->check(CLI::IsMember({"cpu", "cuda"}))
       ->capture_default_str();
   forward->add_option("--json", forward_options.json, "Write the figures as JSON");
+
+  BenchPgoOptions pgo_options;
+  CLI::App* pgo = app.add_subcommand(
+      "pgo", "Online pose graph on a KITTI-scale Scal3R-like stream; our solver vs Ceres on g2o graphs");
+  pgo->add_option("--gt", pgo_options.gt, "KITTI trajectory the stream is built from")->capture_default_str();
+  pgo->add_option("--posegraphs", pgo_options.posegraphs, "Folder of g2o graphs (ours vs Ceres; '' skips)")
+      ->capture_default_str();
+  pgo->add_option("--write-g2o", pgo_options.write_g2o, "Save the generated stream as g2o");
+  pgo->add_option("--stream", pgo_options.stream, "Replay this g2o file through the online optimizer");
+  pgo->add_option("--k", pgo_options.k, "Relative-pose edges per frame")->capture_default_str();
+  pgo->add_option("--outlier-rate", pgo_options.outlier_rate, "Fraction of gross outliers")->capture_default_str();
+  pgo->add_option("--seed", pgo_options.seed, "Random seed")->capture_default_str();
+  pgo->add_option("--smoother-every", pgo_options.smoother_every,
+                  "Compare with a full smoother (batch solve) every N frames (0: off)");
+  pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     const int code = app.exit(e);
     return code == 0 ? kExitSuccess : kExitBadInput;
   }
+  if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });
 }

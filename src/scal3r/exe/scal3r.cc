@@ -20,7 +20,8 @@ const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
       {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
-      {"bench", &scal3r::RunBench, "Benchmarks (checkpoint: memory-mapped loading of a multi-GB file)"},
+      {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
+      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo"},
   };
   return commands;
 }

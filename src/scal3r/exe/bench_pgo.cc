@@ -1,0 +1,433 @@
+// scal3r bench pgo: the online pose-graph backend on a Scal3R-like stream built from a KITTI
+// trajectory (K relative-pose edges per frame with noise growing with the gap, gross outliers,
+// identity edges at resets, loop edges where the path revisits itself), and our batch solver
+// against plain Ceres on the shipped g2o graphs, all in one process.
+#include "scal3r/exe/bench_pgo.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <random>
+#include <set>
+
+#include <ceres/ceres.h>
+#include <Eigen/Cholesky>
+#include <nlohmann/json.hpp>
+
+#include "scal3r/backend/g2o_graph.h"
+#include "scal3r/backend/online_pose_graph.h"
+#include "scal3r/backend/scal3r_factors.h"
+#include "scal3r/eval/trajectory_metrics.h"
+#include "scal3r/geometry/rotation.h"
+#include "scal3r/io/g2o_io.h"
+#include "scal3r/io/trajectory_io.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
+
+namespace scal3r {
+namespace {
+
+// One arriving node with its factors (ids as in the g2o file: frames 0..N-1, duplicates 1e6 + k).
+struct Arrival {
+  node_t id = 0;
+  int gt_index = -1;    // pose index in the ground truth, -1 if unknown
+  bool duplicate = false;
+  Rigid3d step;         // chaining: this node from the previous one (prev_from_this)
+  std::vector<PoseGraphFactor> factors;
+};
+
+Matrix6d PermuteRotationFirstToTranslationFirst(const Matrix6d& m) {
+  Matrix6d P = Matrix6d::Zero();
+  P.block<3, 3>(0, 3).setIdentity();
+  P.block<3, 3>(3, 0).setIdentity();
+  return P * m * P.transpose();
+}
+
+std::vector<Arrival> GenerateStream(const std::vector<Rigid3d>& gt, const BenchPgoOptions& o,
+                                    int* num_loops, int* num_outliers) {
+  std::mt19937 rng(o.seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const double sigma_rot = 0.002, sigma_trans = 0.02;  // true noise at gap 1
+  std::vector<Arrival> arrivals;
+  std::vector<int> view_gt;  // gt index per view (arrival position)
+  std::vector<node_t> view_id;
+  const auto true_cur_from_ref = [&](int r_gt, int t_gt) { return gt[t_gt].Inverse() * gt[r_gt]; };
+  const auto noisy = [&](const Rigid3d& T, double gap) {
+    Vector6d xi;
+    const double s = std::sqrt(gap);
+    for (int k = 0; k < 6; ++k) xi(k) = normal(rng) * s * (k < 3 ? sigma_rot : sigma_trans);
+    return T * Rigid3d::Exp(xi);
+  };
+  int last_loop = -1000000;
+  int duplicates = 0;
+  for (int i = 0; i < static_cast<int>(gt.size()); ++i) {
+    Arrival a;
+    a.id = i;
+    a.gt_index = i;
+    const int v = static_cast<int>(arrivals.size());
+    if (v == 0) {
+      a.factors.push_back(AnchorPrior(a.id, gt[0]));
+    } else {
+      for (int k = 0; k < o.k && v - 1 - k >= 0; ++k) {
+        const int rv = v - 1 - k;
+        const double gap = static_cast<double>(v - rv);
+        Rigid3d measured = noisy(true_cur_from_ref(view_gt[static_cast<size_t>(rv)], i), gap);
+        if (uniform(rng) < o.outlier_rate) {
+          // A gross failure: the translation replaced by a random 2-10 m vector, the rotation
+          // off by up to 20 degrees.
+          const Eigen::Vector3d dir = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+          const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+          measured = Rigid3d(measured.rotation() * SO3d::Exp(axis * DegToRad(20.0) * uniform(rng)),
+                             dir * (2.0 + 8.0 * uniform(rng)));
+          ++*num_outliers;
+        }
+        PoseGraphFactor f = RelativePoseFactor(rv, v, measured);
+        f.a = view_id[static_cast<size_t>(rv)];
+        f.b = a.id;
+        a.factors.push_back(f);
+        if (k == 0) a.step = measured.Inverse();
+      }
+      if (i - last_loop >= o.loop_every) {
+        int best = -1;
+        double best_d = o.loop_distance;
+        for (int j = 0; j + o.loop_min_gap <= i; ++j) {
+          const double d = (gt[j].translation() - gt[i].translation()).norm();
+          if (d < best_d) {
+            best_d = d;
+            best = j;
+          }
+        }
+        if (best >= 0) {
+          if (auto loop = LoopFactor(best, i, noisy(true_cur_from_ref(best, i), 1.0))) {
+            loop->a = best;
+            loop->b = a.id;
+            a.factors.push_back(*loop);
+            last_loop = i;
+            ++*num_loops;
+          }
+        }
+      }
+    }
+    arrivals.push_back(a);
+    view_gt.push_back(i);
+    view_id.push_back(a.id);
+    if (o.reset_every > 0 && (i + 1) % o.reset_every == 0) {
+      // The overlap view after a reset: the same frame again, joined by an identity edge.
+      Arrival d;
+      d.id = 1000000 + duplicates++;
+      d.gt_index = i;
+      d.duplicate = true;
+      PoseGraphFactor f = IdentityFactor(0, 1);
+      f.a = a.id;
+      f.b = d.id;
+      d.factors.push_back(f);
+      arrivals.push_back(d);
+      view_gt.push_back(i);
+      view_id.push_back(d.id);
+    }
+  }
+  return arrivals;
+}
+
+G2oGraph ToG2o(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigid3d>& initial) {
+  G2oGraph g2o;
+  for (const Arrival& a : arrivals) {
+    g2o.vertices.push_back({a.id, initial.at(a.id)});
+    for (const PoseGraphFactor& f : a.factors) {
+      if (f.kind != PoseGraphFactor::Kind::kBetween) continue;
+      G2oEdge e;
+      e.a = f.a;
+      e.b = f.b;
+      e.a_from_b = f.measured;
+      e.information =
+          PermuteRotationFirstToTranslationFirst(f.sqrt_information.transpose() * f.sqrt_information);
+      g2o.edges.push_back(e);
+    }
+  }
+  return g2o;
+}
+
+std::vector<Arrival> ArrivalsFromG2o(const G2oGraph& g2o, size_t num_gt) {
+  std::map<node_t, size_t> position;
+  std::vector<Arrival> arrivals;
+  for (const G2oVertex& v : g2o.vertices) {
+    position[v.id] = arrivals.size();
+    Arrival a;
+    a.id = v.id;
+    a.gt_index = v.id >= 0 && static_cast<size_t>(v.id) < num_gt ? static_cast<int>(v.id) : -1;
+    if (!arrivals.empty()) {
+      const Rigid3d& prev = g2o.vertices[arrivals.size() - 1].world_from_node;
+      a.step = prev.Inverse() * v.world_from_node;
+    } else {
+      a.factors.push_back(AnchorPrior(v.id, v.world_from_node));
+    }
+    arrivals.push_back(a);
+  }
+  G2oPoseGraphOptions options;
+  options.residual = ResidualType::kLog;
+  options.robust = RobustKernel::Huber();
+  const PoseGraph graph = PoseGraphFromG2o(g2o, options);
+  for (const PoseGraphFactor& f : graph.factors()) {
+    arrivals[std::max(position.at(f.a), position.at(f.b))].factors.push_back(f);
+  }
+  return arrivals;
+}
+
+double Percentile(std::vector<double> v, double p) {
+  std::sort(v.begin(), v.end());
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size() - 1) + 0.5));
+  return v[k];
+}
+
+// ATE (SE(3)-aligned, evo's definition) of `estimates` against the ground truth, over the
+// arrivals with a ground-truth pose and no duplicate.
+double Ate(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigid3d>& estimates,
+           const std::vector<Rigid3d>& gt) {
+  Trajectory ref, est;
+  for (const Arrival& a : arrivals) {
+    if (a.duplicate || a.gt_index < 0 || estimates.count(a.id) == 0) continue;
+    ref.world_from_cam.push_back(gt[static_cast<size_t>(a.gt_index)].ToMatrix());
+    est.world_from_cam.push_back(estimates.at(a.id).ToMatrix());
+  }
+  if (ref.size() < 3) return -1.0;
+  ApeOptions options;
+  options.alignment = AlignmentMode::kSE3;
+  return ComputeApe(ref, est, options).stats.rmse;
+}
+
+nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std::vector<Rigid3d>& gt,
+                                 const BenchPgoOptions& o, int num_loops, int num_outliers) {
+  OnlinePoseGraph online{OnlinePoseGraphOptions()};
+  std::map<node_t, Rigid3d> initial, online_at_time, chain;
+  std::vector<double> update_ms;
+  size_t edges = 0;
+  std::vector<std::pair<node_t, Rigid3d>> smoother_samples, online_samples;
+  const Timer total;
+  node_t previous = 0;
+  for (size_t v = 0; v < arrivals.size(); ++v) {
+    const Arrival& a = arrivals[v];
+    const Rigid3d start = v == 0 ? (gt.empty() ? Rigid3d() : gt[0]) : online.Estimate(previous) * a.step;
+    chain[a.id] = v == 0 ? start : chain.at(previous) * a.step;
+    initial[a.id] = start;
+    const Timer timer;
+    online.Update(a.id, start, a.factors);
+    update_ms.push_back(1e3 * timer.ElapsedSeconds());
+    online_at_time[a.id] = online.Estimate(a.id);
+    edges += a.factors.size();
+    previous = a.id;
+    if (o.smoother_every > 0 && !a.duplicate && a.gt_index >= 0 && v > 0 &&
+        a.gt_index % o.smoother_every == 0) {
+      // What a full smoother would estimate for this node now: the batch optimum so far.
+      PoseGraph graph = online.ToPoseGraph();
+      PoseGraphOptimizerOptions so;
+      so.function_tolerance = 1e-8;
+      PoseGraphOptimizer(so).Optimize(&graph, {arrivals.front().id});
+      smoother_samples.emplace_back(a.id, graph.node(a.id));
+      online_samples.emplace_back(a.id, online.Estimate(a.id));
+    }
+  }
+  const double stream_s = total.ElapsedSeconds();
+  const Timer finalize_timer;
+  const PoseGraphOptimizerSummary final_summary = online.Finalize();
+  const double finalize_s = finalize_timer.ElapsedSeconds();
+
+  // Batch solves of the same graph: from the values the nodes were inserted with, and (with a
+  // ground truth) from the true poses, which finds the optimum nearest the truth.
+  PoseGraph batch = online.ToPoseGraph();
+  for (const auto& [id, x] : initial) batch.SetNode(id, x);
+  const PoseGraphOptimizerSummary batch_chain_summary =
+      PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&batch, {arrivals.front().id});
+  PoseGraphOptimizerSummary batch_summary = batch_chain_summary;
+  if (!gt.empty()) {
+    PoseGraph from_gt = online.ToPoseGraph();
+    for (const Arrival& a : arrivals) {
+      if (a.gt_index >= 0) from_gt.SetNode(a.id, gt[static_cast<size_t>(a.gt_index)]);
+    }
+    batch_summary = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&from_gt, {arrivals.front().id});
+  }
+
+  nlohmann::ordered_json j;
+  j["frames"] = arrivals.size();
+  j["edges"] = edges;
+  j["update_ms_median"] = Percentile(update_ms, 0.5);
+  j["update_ms_p99"] = Percentile(update_ms, 0.99);
+  j["update_ms_max"] = *std::max_element(update_ms.begin(), update_ms.end());
+  j["total_s"] = stream_s + finalize_s;
+  j["stream_s"] = stream_s;
+  j["finalize_s"] = finalize_s;
+  j["final_cost"] = final_summary.final_cost;
+  j["finalize_iterations"] = final_summary.iterations;
+  j["finalize_successful_steps"] = final_summary.successful_steps;
+  j["batch_iterations"] = batch_summary.iterations;
+  j["batch_cost"] = batch_summary.final_cost;
+  j["batch_s"] = batch_summary.seconds;
+  j["batch_converged"] = batch_summary.converged;
+  j["finalize_converged"] = final_summary.converged;
+  j["batch_from_insertion_values_cost"] = batch_chain_summary.final_cost;
+  j["global_solves_applied"] = online.num_global_solves_applied();
+  j["loop_edges"] = num_loops;
+  j["outlier_edges"] = num_outliers;
+  if (!gt.empty()) {
+    j["ate_online_m"] = Ate(arrivals, online_at_time, gt);
+    j["ate_final_m"] = Ate(arrivals, online.estimates(), gt);
+    j["ate_chain_m"] = Ate(arrivals, chain, gt);
+    j["ate_batch_m"] = Ate(arrivals, batch.nodes(), gt);
+    if (!smoother_samples.empty()) {
+      std::vector<Arrival> sampled;
+      std::map<node_t, Rigid3d> smoother, ours;
+      for (size_t k = 0; k < smoother_samples.size(); ++k) {
+        for (const Arrival& a : arrivals) {
+          if (a.id == smoother_samples[k].first) sampled.push_back(a);
+        }
+        smoother[smoother_samples[k].first] = smoother_samples[k].second;
+        ours[online_samples[k].first] = online_samples[k].second;
+      }
+      j["smoother_samples"] = smoother_samples.size();
+      j["ate_online_at_samples_m"] = Ate(sampled, ours, gt);
+      j["ate_smoother_at_samples_m"] = Ate(sampled, smoother, gt);
+    }
+  }
+  return j;
+}
+
+// Ceres' pose_graph_3d residual with W = L^T (correct weighting), written from its definition.
+struct CeresEdgeError {
+  CeresEdgeError(const Rigid3d& a_from_b, const Matrix6d& W)
+      : t_ab(a_from_b.translation()), q_ab(a_from_b.rotation().quaternion()), W(W) {}
+  template <typename T>
+  bool operator()(const T* pa, const T* qa, const T* pb, const T* qb, T* residual) const {
+    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> p_a(pa), p_b(pb);
+    const Eigen::Map<const Eigen::Quaternion<T>> q_a(qa), q_b(qb);
+    const Eigen::Quaternion<T> q_a_inv = q_a.conjugate();
+    const Eigen::Quaternion<T> q_rel = q_a_inv * q_b;
+    const Eigen::Matrix<T, 3, 1> p_rel = q_a_inv * (p_b - p_a);
+    const Eigen::Quaternion<T> dq = q_ab.template cast<T>() * q_rel.conjugate();
+    Eigen::Matrix<T, 6, 1> e;
+    e.template head<3>() = p_rel - t_ab.template cast<T>();
+    e.template tail<3>() = T(2.0) * dq.vec();
+    Eigen::Map<Eigen::Matrix<T, 6, 1>> r(residual);
+    r = W.template cast<T>() * e;
+    return true;
+  }
+  Eigen::Vector3d t_ab;
+  Eigen::Quaterniond q_ab;
+  Matrix6d W;
+};
+
+std::pair<double, double> SolveWithCeres(const G2oGraph& g2o) {
+  std::map<node_t, Eigen::Vector3d> p;
+  std::map<node_t, Eigen::Quaterniond> q;
+  for (const G2oVertex& v : g2o.vertices) {
+    p[v.id] = v.world_from_node.translation();
+    q[v.id] = v.world_from_node.rotation().quaternion();
+  }
+  ceres::Problem problem;
+  ceres::Manifold* manifold = new ceres::EigenQuaternionManifold;
+  for (const G2oEdge& e : g2o.edges) {
+    const Matrix6d W = Eigen::LLT<Matrix6d>(e.information).matrixL().transpose();
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<CeresEdgeError, 6, 3, 4, 3, 4>(new CeresEdgeError(e.a_from_b, W)),
+        nullptr, p[e.a].data(), q[e.a].coeffs().data(), p[e.b].data(), q[e.b].coeffs().data());
+    problem.SetManifold(q[e.a].coeffs().data(), manifold);
+    problem.SetManifold(q[e.b].coeffs().data(), manifold);
+  }
+  const node_t fixed = LowestVertexId(g2o);
+  problem.SetParameterBlockConstant(p[fixed].data());
+  problem.SetParameterBlockConstant(q[fixed].coeffs().data());
+  ceres::Solver::Options options;
+  options.max_num_iterations = 200;
+  options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  options.function_tolerance = 1e-6;
+  options.gradient_tolerance = 1e-10;
+  options.parameter_tolerance = 1e-8;
+  options.initial_trust_region_radius = 1e4;
+  options.num_threads = 1;
+  options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  const Timer timer;
+  ceres::Solve(options, &problem, &summary);
+  return {summary.final_cost, timer.ElapsedSeconds()};
+}
+
+}  // namespace
+
+int BenchPgo(const BenchPgoOptions& o) {
+  SCAL3R_THROW_CHECK(o.k >= 1 && o.outlier_rate >= 0.0 && o.outlier_rate < 1.0)
+      << "--k must be >= 1 and --outlier-rate in [0, 1)";
+  std::vector<Rigid3d> gt;
+  if (!o.gt.empty() && (o.stream.empty() || std::filesystem::exists(o.gt))) {
+    for (const Eigen::Matrix4d& m : ReadKittiTrajectory(o.gt).world_from_cam) gt.push_back(Rigid3d::FromMatrix(m));
+  }
+  std::vector<Arrival> arrivals;
+  int loops = 0, outliers = 0;
+  if (!o.stream.empty()) {
+    arrivals = ArrivalsFromG2o(ReadG2o(o.stream), gt.size());
+  } else {
+    SCAL3R_THROW_CHECK(!gt.empty()) << "no ground truth trajectory for the stream (--gt)";
+    arrivals = GenerateStream(gt, o, &loops, &outliers);
+  }
+  nlohmann::ordered_json json;
+  json["stream"] = RunStream(arrivals, gt, o, loops, outliers);
+  if (!o.write_g2o.empty() && o.stream.empty()) {
+    std::map<node_t, Rigid3d> initial;
+    // Chained initial values from the measurements alone (what a replay starts from).
+    Rigid3d x = gt[0];
+    for (size_t v = 0; v < arrivals.size(); ++v) {
+      if (v > 0) x = x * arrivals[v].step;
+      initial[arrivals[v].id] = x;
+    }
+    WriteG2o(o.write_g2o, ToG2o(arrivals, initial));
+  }
+  const auto& s = json["stream"];
+  std::printf("scal3r bench pgo: %s\n", o.stream.empty() ? ("stream from " + o.gt).c_str() : o.stream.c_str());
+  std::printf("  %d views, %d edges (%d loop, %d outliers), K = %d\n", s["frames"].get<int>(),
+              s["edges"].get<int>(), loops, outliers, o.k);
+  std::printf("  update latency  median %.3f ms  p99 %.3f ms  max %.1f ms; total %.2f s (stream %.2f s, "
+              "finalize %.2f s); %d background solves applied\n",
+              s["update_ms_median"].get<double>(), s["update_ms_p99"].get<double>(),
+              s["update_ms_max"].get<double>(), s["total_s"].get<double>(),
+              s["stream_s"].get<double>(), s["finalize_s"].get<double>(),
+              s["global_solves_applied"].get<int>());
+  std::printf("  final cost %.10g  batch optimum %.10g  (relative difference %.2e, batch solve %.2f s)\n",
+              s["final_cost"].get<double>(), s["batch_cost"].get<double>(),
+              std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) /
+                  s["batch_cost"].get<double>(),
+              s["batch_s"].get<double>());
+  if (s.contains("ate_online_m")) {
+    std::printf("  ATE (SE3-aligned RMSE): chain %.3f m, online %.3f m (%.4f x chain), final %.3f m, batch %.3f m\n",
+                s["ate_chain_m"].get<double>(), s["ate_online_m"].get<double>(),
+                s["ate_online_m"].get<double>() / s["ate_chain_m"].get<double>(),
+                s["ate_final_m"].get<double>(), s["ate_batch_m"].get<double>());
+    if (s.contains("ate_smoother_at_samples_m")) {
+      std::printf("  at %d sampled frames: online %.3f m, full smoother %.3f m\n",
+                  s["smoother_samples"].get<int>(), s["ate_online_at_samples_m"].get<double>(),
+                  s["ate_smoother_at_samples_m"].get<double>());
+    }
+  }
+  if (!o.posegraphs.empty() && std::filesystem::exists(o.posegraphs)) {
+    std::printf("  %-16s %16s %9s %16s %9s %8s\n", "graph", "ours_cost", "ours_s", "ceres_cost",
+                "ceres_s", "speedup");
+    std::vector<std::filesystem::path> files;
+    for (const auto& entry : std::filesystem::directory_iterator(o.posegraphs)) {
+      if (entry.path().extension() == ".g2o") files.push_back(entry.path());
+    }
+    std::sort(files.begin(), files.end());
+    for (const auto& file : files) {
+      const G2oGraph g2o = ReadG2o(file);
+      PoseGraph graph = PoseGraphFromG2o(g2o, G2oPoseGraphOptions());
+      const auto ours = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&graph, {LowestVertexId(g2o)});
+      const auto [ceres_cost, ceres_s] = SolveWithCeres(g2o);
+      const std::string name = file.stem().string();
+      std::printf("  %-16s %16.10g %9.3f %16.10g %9.3f %7.2fx\n", name.c_str(), ours.final_cost,
+                  ours.seconds, ceres_cost, ceres_s, ceres_s / ours.seconds);
+      json["graphs"][name] = {{"ours_cost", ours.final_cost}, {"ours_s", ours.seconds},
+                              {"ceres_cost", ceres_cost}, {"ceres_s", ceres_s}};
+    }
+  }
+  if (!o.json.empty()) WriteFileAtomically(o.json, json.dump(2) + "\n");
+  return 0;
+}
+
+}  // namespace scal3r

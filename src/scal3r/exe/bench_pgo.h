@@ -1,0 +1,27 @@
+// scal3r bench pgo (see bench_pgo.cc).
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace scal3r {
+
+struct BenchPgoOptions {
+  std::string gt = "../shared/data/trajectories/KITTI_00_gt.txt";  // KITTI poses for the stream
+  std::string posegraphs = "../shared/data/posegraphs";  // g2o graphs run with ours and Ceres
+  std::string write_g2o;  // save the generated stream
+  std::string stream;     // replay this g2o file instead of generating
+  int k = 12;             // relative-pose edges per frame
+  double outlier_rate = 0.03;
+  int reset_every = 10;   // a duplicated view with an identity edge every this many frames
+  double loop_distance = 5.0;
+  int loop_min_gap = 200;
+  int loop_every = 10;    // at most one loop edge per this many frames
+  uint32_t seed = 7;
+  int smoother_every = 0;  // > 0: compare with a full smoother every this many frames
+  std::string json;
+};
+
+int BenchPgo(const BenchPgoOptions& options);
+
+}  // namespace scal3r
