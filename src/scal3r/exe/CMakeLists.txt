@@ -26,3 +26,10 @@ if(SCAL3R_BUILD_TESTS)
   target_compile_definitions(scal3r_exe_checkpoint_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
   add_dependencies(scal3r_exe_checkpoint_cli_test scal3r)
 endif()
+
+scal3r_add_test(MODULE exe NAME pgo_cli_test SRCS pgo_cli_test.cc
+  DEPS scal3r::util nlohmann_json::nlohmann_json)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_pgo_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
+  add_dependencies(scal3r_exe_pgo_cli_test scal3r)
+endif()
