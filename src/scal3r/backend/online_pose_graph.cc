@@ -149,10 +149,7 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
   // New factors and queued ones whose nodes now exist.
   bool touched = false;
   std::vector<PoseGraphFactor> still_queued;
-  const auto take = [&](const PoseGraphFactor& f) {
-    SCAL3R_THROW_CHECK(f.a == id || f.b == id || (values_.count(f.a) && values_.count(f.b)))
-        << "factor " << f.a << " -> " << f.b << " involves neither the new node " << id
-        << " nor known nodes";
+  const auto enter_or_queue = [&](const PoseGraphFactor& f) {
     if (values_.count(f.a) && values_.count(f.b)) {
       AddFactor(f);
       ++out.factors_added;
@@ -161,16 +158,13 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       still_queued.push_back(f);
     }
   };
-  for (const PoseGraphFactor& f : factors) take(f);
-  for (const PoseGraphFactor& f : queued_) {
-    if (values_.count(f.a) && values_.count(f.b)) {
-      AddFactor(f);
-      ++out.factors_added;
-      touched = touched || f.a == id || f.b == id;
-    } else {
-      still_queued.push_back(f);
-    }
+  for (const PoseGraphFactor& f : factors) {
+    SCAL3R_THROW_CHECK(f.a == id || f.b == id || (values_.count(f.a) && values_.count(f.b)))
+        << "factor " << f.a << " -> " << f.b << " involves neither the new node " << id
+        << " nor known nodes";
+    enter_or_queue(f);
   }
+  for (const PoseGraphFactor& f : queued_) enter_or_queue(f);
   queued_.swap(still_queued);
   if (!touched && options_.weak_prior_for_isolated_nodes) {
     AddFactor(WeakPrior(id, initial));

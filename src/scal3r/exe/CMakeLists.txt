@@ -1,7 +1,8 @@
 scal3r_add_library(NAME exe_commands
   SRCS command.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc
   PUBLIC_DEPS scal3r::eval scal3r::backend scal3r::nn scal3r::util
-  PRIVATE_DEPS CLI11::CLI11 nlohmann_json::nlohmann_json Ceres::ceres)
+  PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
+target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)
 
 target_precompile_headers(scal3r_exe_commands REUSE_FROM scal3r_nn)
 
@@ -12,24 +13,16 @@ scal3r_target_flags(scal3r)
 # The binary lands at build/scal3r, as the README promises.
 set_target_properties(scal3r PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${PROJECT_BINARY_DIR}")
 
-# Runs the real binary: exit codes, error messages, JSON output against evo's numbers.
-scal3r_add_test(MODULE exe NAME eval_cli_test SRCS eval_cli_test.cc
-  DEPS scal3r::util nlohmann_json::nlohmann_json)
-if(SCAL3R_BUILD_TESTS)
-  target_compile_definitions(scal3r_exe_eval_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
-  add_dependencies(scal3r_exe_eval_cli_test scal3r)
-endif()
+# Tests that run the real binary as a user does (exit codes, messages, outputs).
+function(scal3r_add_cli_test name)
+  scal3r_add_test(MODULE exe NAME ${name} SRCS ${name}.cc
+    DEPS scal3r::util nlohmann_json::nlohmann_json)
+  if(SCAL3R_BUILD_TESTS)
+    target_compile_definitions(scal3r_exe_${name} PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
+    add_dependencies(scal3r_exe_${name} scal3r)
+  endif()
+endfunction()
 
-scal3r_add_test(MODULE exe NAME checkpoint_cli_test SRCS checkpoint_cli_test.cc
-  DEPS scal3r::util nlohmann_json::nlohmann_json)
-if(SCAL3R_BUILD_TESTS)
-  target_compile_definitions(scal3r_exe_checkpoint_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
-  add_dependencies(scal3r_exe_checkpoint_cli_test scal3r)
-endif()
-
-scal3r_add_test(MODULE exe NAME pgo_cli_test SRCS pgo_cli_test.cc
-  DEPS scal3r::util nlohmann_json::nlohmann_json)
-if(SCAL3R_BUILD_TESTS)
-  target_compile_definitions(scal3r_exe_pgo_cli_test PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
-  add_dependencies(scal3r_exe_pgo_cli_test scal3r)
-endif()
+scal3r_add_cli_test(eval_cli_test)
+scal3r_add_cli_test(checkpoint_cli_test)
+scal3r_add_cli_test(pgo_cli_test)

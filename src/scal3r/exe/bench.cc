@@ -175,12 +175,7 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--smoother-every", pgo_options.smoother_every,
                   "Compare with a full smoother (batch solve) every N frames (0: off)");
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitSuccess : kExitBadInput;
-  }
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });

@@ -116,12 +116,7 @@ int RunCheckpoint(int argc, char** argv) {
                       "Only tensors whose key starts with this prefix, with it removed "
                       "(e.g. model/)");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitSuccess : kExitBadInput;
-  }
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     if (inspect->parsed()) return Inspect(inspect_file, inspect_json);
     return Convert(convert_in, convert_out, prefix);

@@ -10,6 +10,7 @@
 
 #include "scal3r/exe/cli_test_utils.h"
 #include "scal3r/util/file_util.h"
+#include "scal3r/io/checkpoint_test_utils.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
@@ -19,14 +20,7 @@ std::filesystem::path FixtureDir() {
   return testing::DataDir("SCAL3R_CHECKPOINT_FIXTURE", "fixtures/checkpoints");
 }
 
-std::string JoinKeyPath(const nlohmann::json& key_path) {
-  std::string key;
-  for (const auto& part : key_path) {
-    if (!key.empty()) key += "/";
-    key += part.is_string() ? part.get<std::string>() : std::to_string(part.get<int64_t>());
-  }
-  return key;
-}
+using testing::JoinKeyPath;
 
 size_t ElementSize(const std::string& dtype) {
   if (dtype == "float64" || dtype == "int64") return 8;

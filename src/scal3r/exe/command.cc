@@ -18,4 +18,14 @@ int RunGuarded(const std::function<int()>& body) {
   }
 }
 
+std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? kExitSuccess : kExitBadInput;
+  }
+  return std::nullopt;
+}
+
 }  // namespace scal3r

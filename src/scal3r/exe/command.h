@@ -4,7 +4,10 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
+
+#include <CLI/CLI.hpp>
 
 namespace scal3r {
 
@@ -20,5 +23,9 @@ int RunPgo(int argc, char** argv);
 // Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line
 // "error: ..." message, any other exception -> 1.
 int RunGuarded(const std::function<int()>& body);
+
+// Parses the command line into `app`. Returns the exit code when parsing ends the command (0 for
+// --help, 2 for a usage error, after CLI11 printed the message), nullopt to go on.
+std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv);
 
 }  // namespace scal3r

@@ -160,12 +160,7 @@ int RunEval(int argc, char** argv) {
   rpe->add_flag("--all-pairs", rpe_flags.all_pairs,
                 "All pairs (i, i + delta) instead of consecutive pairs (frames only)");
 
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitSuccess : kExitBadInput;
-  }
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   InitLogging(verbosity > 0 ? 2 : 1);
   return RunGuarded([&] {
     if (ate->parsed()) return RunMetric(TrajectoryMetric::kApe, ate_flags);

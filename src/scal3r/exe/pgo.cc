@@ -28,12 +28,7 @@ int RunPgo(int argc, char** argv) {
   app.add_option("--max-iterations", max_iterations, "Levenberg-Marquardt iteration limit")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? kExitSuccess : kExitBadInput;
-  }
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     const G2oGraph g2o = ReadG2o(g2o_path);
     PoseGraph graph = PoseGraphFromG2o(g2o, G2oPoseGraphOptions());

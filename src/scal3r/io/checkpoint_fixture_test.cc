@@ -13,6 +13,7 @@
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/sha256.h"
+#include "scal3r/io/checkpoint_test_utils.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
@@ -27,14 +28,7 @@ nlohmann::json Expected() {
   return nlohmann::json::parse(in);
 }
 
-std::string JoinKeyPath(const nlohmann::json& key_path) {
-  std::string key;
-  for (const auto& part : key_path) {
-    if (!key.empty()) key += "/";
-    key += part.is_string() ? part.get<std::string>() : std::to_string(part.get<int64_t>());
-  }
-  return key;
-}
+using testing::JoinKeyPath;
 
 void CheckTensor(const Checkpoint& checkpoint, const nlohmann::json& t) {
   const std::string key = JoinKeyPath(t.at("key_path"));

@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -168,12 +169,7 @@ void WriteSafetensors(const std::filesystem::path& path,
   std::string text = header.dump();
   while (text.size() % 8 != 0) text.push_back(' ');
 
-  const std::filesystem::path tmp =
-      path.string() + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    SCAL3R_THROW_CHECK(out.good()) << "cannot write " << path.string() << ": "
-                                   << std::strerror(errno);
+  WriteFileAtomically(path, [&](std::ostream& out) {
     uint8_t length[8];
     uint64_t n = text.size();
     for (int k = 0; k < 8; ++k, n >>= 8) length[k] = static_cast<uint8_t>(n & 0xff);
@@ -190,21 +186,7 @@ void WriteSafetensors(const std::filesystem::path& path,
                   static_cast<std::streamsize>(bytes.size()));
       }
     }
-    out.flush();
-    if (!out.good()) {
-      out.close();
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      SCAL3R_THROW() << "cannot write " << path.string() << ": write failed (disk full?)";
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::error_code ignored;
-    std::filesystem::remove(tmp, ignored);
-    SCAL3R_THROW() << "cannot write " << path.string() << ": " << ec.message();
-  }
+  });
 }
 
 }  // namespace scal3r
