@@ -9,6 +9,8 @@ find_package(Threads REQUIRED)
 # libtorch: Debian's libtorch-dev (CPU) by default; -DTorch_DIR=... selects another build (CUDA).
 find_package(Torch REQUIRED)
 find_package(Ceres 2.1 REQUIRED)
+find_package(OpenMP REQUIRED)  # faiss links OpenMP::OpenMP_CXX
+find_package(faiss REQUIRED)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

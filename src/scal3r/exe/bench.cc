@@ -14,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "scal3r/exe/bench_forward.h"
+#include "scal3r/exe/bench_loop.h"
 #include "scal3r/exe/bench_pgo.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
@@ -175,7 +176,17 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--smoother-every", pgo_options.smoother_every,
                   "Compare with a full smoother (batch solve) every N frames (0: off)");
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
+  BenchLoopOptions loop_options;
+  loop_options.threads = forward_options.threads;
+  CLI::App* loop = app.add_subcommand(
+      "loop", "Loop-closure descriptor time (full size, random weights) and FAISS query latency");
+  loop->add_option("--frames", loop_options.frames, "Frames to time")->capture_default_str();
+  loop->add_option("--threads", loop_options.threads, "Intra-op threads (default: all cores)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  loop->add_option("--json", loop_options.json, "Write the figures as JSON");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  if (loop->parsed()) return RunGuarded([&] { return BenchLoop(loop_options); });
   if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });

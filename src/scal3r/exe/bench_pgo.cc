@@ -222,6 +222,7 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
       PoseGraph graph = online.ToPoseGraph();
       PoseGraphOptimizerOptions so;
       so.function_tolerance = 1e-8;
+      so.max_iterations = 30;
       PoseGraphOptimizer(so).Optimize(&graph, {arrivals.front().id});
       smoother_samples.emplace_back(a.id, graph.node(a.id));
       online_samples.emplace_back(a.id, online.Estimate(a.id));

@@ -1,7 +1,7 @@
 # libtorch lives here (and in pipeline/, train/, exe/) only.
 scal3r_add_library(NAME nn
   SRCS model_string.cc torch_util.cc layers.cc dpt_head.cc cut3r_model.cc cut3r_stream.cc
-       cut3r_loader.cc
+       cut3r_loader.cc loop_descriptor.cc
   PUBLIC_DEPS scal3r::io ${TORCH_LIBRARIES})
 target_precompile_headers(scal3r_nn PRIVATE <torch/torch.h>)
 
@@ -13,7 +13,11 @@ scal3r_add_test(MODULE nn NAME cut3r_parity_test SRCS cut3r_parity_test.cc DEPS 
 # The full configurations' key -> shape lists (../shared/fixtures/manifests, or $SCAL3R_MANIFESTS).
 scal3r_add_test(MODULE nn NAME cut3r_manifest_test SRCS cut3r_manifest_test.cc
   DEPS scal3r::nn nlohmann_json::nlohmann_json)
-foreach(t model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test)
+# Loop-closure descriptor parity (../shared/fixtures/salad_tiny or $SCAL3R_SALAD_FIXTURE).
+scal3r_add_test(MODULE nn NAME salad_parity_test SRCS salad_parity_test.cc
+  DEPS scal3r::nn nlohmann_json::nlohmann_json)
+foreach(t model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test
+          salad_parity_test)
   if(TARGET scal3r_nn_${t})
     target_precompile_headers(scal3r_nn_${t} REUSE_FROM scal3r_nn)
   endif()
