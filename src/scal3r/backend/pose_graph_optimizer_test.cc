@@ -114,7 +114,9 @@ TEST(PoseGraphOptimizer, SubsetKeepsOtherNodesFixed) {
   const std::map<node_t, Rigid3d> before = values;
   PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&values, factors, {10, 11, 12});
   for (const auto& [id, x] : before) {
-    if (id < 10 || id > 12) EXPECT_EQ(values.at(id).translation(), x.translation()) << id;
+    if (id < 10 || id > 12) {
+      EXPECT_EQ(values.at(id).translation(), x.translation()) << id;
+    }
   }
   EXPECT_NE(values.at(11).translation(), before.at(11).translation());
 }

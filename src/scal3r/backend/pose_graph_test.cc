@@ -40,7 +40,9 @@ void ExpectJacobiansMatchNumeric(const PoseGraphFactor& f, const Rigid3d& xa, co
     Nb.col(i) = (ep - em) / (2 * h);
   }
   EXPECT_THAT(Ja, EigenNear(Na, 1e-6));
-  if (f.kind == PoseGraphFactor::Kind::kBetween) EXPECT_THAT(Jb, EigenNear(Nb, 1e-6));
+  if (f.kind == PoseGraphFactor::Kind::kBetween) {
+    EXPECT_THAT(Jb, EigenNear(Nb, 1e-6));
+  }
 }
 
 TEST(PoseGraphFactor, JacobiansMatchCentralDifferences) {

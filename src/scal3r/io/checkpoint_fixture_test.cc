@@ -40,9 +40,13 @@ void CheckTensor(const Checkpoint& checkpoint, const nlohmann::json& t) {
   EXPECT_EQ(v.shape, t.at("shape").get<std::vector<int64_t>>());
   EXPECT_EQ(v.strides, t.at("stride").get<std::vector<int64_t>>());
   EXPECT_EQ(v.storage_offset, t.at("storage_offset").get<int64_t>());
-  if (t.contains("storage_numel")) EXPECT_EQ(v.storage_numel, t.at("storage_numel").get<int64_t>());
+  if (t.contains("storage_numel")) {
+    EXPECT_EQ(v.storage_numel, t.at("storage_numel").get<int64_t>());
+  }
   EXPECT_EQ(v.numel(), t.at("numel").get<int64_t>());
-  if (t.contains("contiguous")) EXPECT_EQ(v.IsContiguous(), t.at("contiguous").get<bool>());
+  if (t.contains("contiguous")) {
+    EXPECT_EQ(v.IsContiguous(), t.at("contiguous").get<bool>());
+  }
   const double sum = t.at("sum_float64").get<double>();
   if (t.value("sum_is_exact", false)) {
     EXPECT_EQ(v.SumFloat64(), sum);

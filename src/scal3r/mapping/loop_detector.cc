@@ -20,7 +20,8 @@ LoopDetector::LoopDetector(const LoopDetectorOptions& options) : options_(option
   index_ = PlaceIndex::Create(options_.index);
 }
 
-std::vector<LoopCandidate> LoopDetector::ProcessKeyframe(frame_t frame, const Eigen::VectorXf& descriptor) {
+std::vector<LoopCandidate> LoopDetector::ProcessKeyframe(frame_t frame, const Eigen::VectorXf& descriptor,
+                                                         const std::function<bool(frame_t)>& in_archive) {
   std::vector<LoopCandidate> accepted;
   if (frame < options_.num_init_frames) return accepted;
   const int k = std::max(20, 4 * options_.max_loops_per_frame);
@@ -42,11 +43,19 @@ std::vector<LoopCandidate> LoopDetector::ProcessKeyframe(frame_t frame, const Ei
                    [](const LoopCandidate& a, const LoopCandidate& b) { return a.similarity > b.similarity; });
   for (const LoopCandidate& c : survivors) {
     if (static_cast<int>(accepted.size()) >= options_.max_loops_per_frame) break;
-    accepted.push_back(c);
     accepted_.emplace_back(c.query_frame, c.past_frame);
+    if (in_archive && !in_archive(c.past_frame)) continue;
+    accepted.push_back(c);
+    pending_.push_back(c.past_frame);
   }
   index_->Add(frame, descriptor);
   return accepted;
+}
+
+std::vector<frame_t> LoopDetector::TakePendingReferences() {
+  std::vector<frame_t> pending;
+  pending.swap(pending_);
+  return pending;
 }
 
 }  // namespace scal3r

@@ -4,6 +4,7 @@
 // keyframe. Frames are view indices.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -36,14 +37,21 @@ class LoopDetector {
  public:
   explicit LoopDetector(const LoopDetectorOptions& options);
   // Keyframe `frame` with its descriptor: the accepted candidates (best first), then the frame
-  // joins the index. Init frames return nothing and are not added.
-  std::vector<LoopCandidate> ProcessKeyframe(frame_t frame, const Eigen::VectorXf& descriptor);
+  // joins the index. Init frames return nothing and are not added. `in_archive` (when given) says
+  // whether a past keyframe's pose token is still archived; a candidate outside it is dropped,
+  // as the reference only re-injects archived keyframes.
+  std::vector<LoopCandidate> ProcessKeyframe(frame_t frame, const Eigen::VectorXf& descriptor,
+                                             const std::function<bool(frame_t)>& in_archive = nullptr);
+  // The accepted past keyframes waiting to be injected as extra references of the next view;
+  // taking them clears the list.
+  std::vector<frame_t> TakePendingReferences();
   int64_t num_indexed() const { return index_->size(); }
 
  private:
   LoopDetectorOptions options_;
   std::unique_ptr<PlaceIndex> index_;
   std::vector<std::pair<frame_t, frame_t>> accepted_;
+  std::vector<frame_t> pending_;
 };
 
 }  // namespace scal3r

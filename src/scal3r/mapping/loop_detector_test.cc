@@ -60,6 +60,8 @@ TEST(LoopDetector, FindsPlantedRevisitsOnly) {
     for (const auto& c : detector.ProcessKeyframe(t, frames[static_cast<size_t>(t)])) found.push_back(c);
   }
   ASSERT_EQ(found.size(), 1u);
+  EXPECT_EQ(detector.TakePendingReferences(), (std::vector<frame_t>{10}));
+  EXPECT_TRUE(detector.TakePendingReferences().empty());
   EXPECT_EQ(found[0].query_frame, 80);
   EXPECT_EQ(found[0].past_frame, 10);
   EXPECT_GT(found[0].similarity, 0.85f);
@@ -80,8 +82,12 @@ TEST(LoopDetector, NmsThresholdAndMaxPerFrame) {
     EXPECT_LE(c.size(), 1u);
     accepted += static_cast<int>(c.size());
     // The first revisit frame is accepted; its neighbours (40-44 against 10-12) are suppressed.
-    if (t == 40) EXPECT_EQ(c.size(), 1u);
-    if (t > 40 && t <= 44) EXPECT_TRUE(c.empty()) << t;
+    if (t == 40) {
+      EXPECT_EQ(c.size(), 1u);
+    }
+    if (t > 40 && t <= 44) {
+      EXPECT_TRUE(c.empty()) << t;
+    }
   }
   EXPECT_EQ(accepted, 1);
   // Below the threshold nothing is accepted.
@@ -90,6 +96,23 @@ TEST(LoopDetector, NmsThresholdAndMaxPerFrame) {
   for (int t = 0; t < 60; ++t) {
     EXPECT_TRUE(strict.ProcessKeyframe(t, t == 50 ? Near(rng, place, 0.2f) : (t == 5 ? place : RandomUnit(rng, 64))).empty());
   }
+}
+
+TEST(LoopDetector, OnlyArchivedKeyframesAreInjected) {
+  std::mt19937 rng(4);
+  LoopDetector detector(SmallOptions());
+  std::vector<Eigen::VectorXf> frames;
+  for (int t = 0; t < 100; ++t) frames.push_back(RandomUnit(rng, 64));
+  frames[70] = Near(rng, frames[10], 0.05f);
+  frames[95] = Near(rng, frames[40], 0.05f);
+  const auto archived = [](frame_t f) { return f != 10; };  // frame 10 fell out of the archive
+  std::vector<LoopCandidate> found;
+  for (int t = 0; t < 100; ++t) {
+    for (const auto& c : detector.ProcessKeyframe(t, frames[static_cast<size_t>(t)], archived)) found.push_back(c);
+  }
+  ASSERT_EQ(found.size(), 1u);
+  EXPECT_EQ(found[0].past_frame, 40);
+  EXPECT_EQ(detector.TakePendingReferences(), (std::vector<frame_t>{40}));
 }
 
 }  // namespace
