@@ -11,6 +11,7 @@ find_package(Torch REQUIRED)
 find_package(Ceres 2.1 REQUIRED)
 find_package(OpenMP REQUIRED)  # faiss links OpenMP::OpenMP_CXX
 find_package(faiss REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -1,8 +1,10 @@
 scal3r_add_library(NAME io
   SRCS trajectory.cc trajectory_io.cc association.cc
        mapped_file.cc tensor_view.cc zip_archive.cc pickle.cc checkpoint.cc safetensors.cc
-       g2o_io.cc
-  PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json)
+       g2o_io.cc image_preprocess.cc
+  PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json
+  PRIVATE_DEPS opencv_core opencv_imgcodecs opencv_imgproc)
+target_include_directories(scal3r_io PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test)
   scal3r_add_test(MODULE io NAME ${name} SRCS ${name}.cc DEPS scal3r::io)
@@ -10,3 +12,6 @@ endforeach()
 # Against ../shared/fixtures/checkpoints (or $SCAL3R_CHECKPOINT_FIXTURE).
 scal3r_add_test(MODULE io NAME checkpoint_fixture_test SRCS checkpoint_fixture_test.cc
   DEPS scal3r::io)
+# Pillow-exact preprocessing (../shared/fixtures/preprocess or $SCAL3R_PREPROCESS_FIXTURE).
+scal3r_add_test(MODULE io NAME preprocess_parity_test SRCS preprocess_parity_test.cc
+  DEPS scal3r::io nlohmann_json::nlohmann_json)
