@@ -1,0 +1,13 @@
+# The online pipeline (libtorch through nn/).
+scal3r_add_library(NAME pipeline
+  SRCS online_pipeline.cc
+  PUBLIC_DEPS scal3r::nn scal3r::backend scal3r::mapping)
+target_precompile_headers(scal3r_pipeline REUSE_FROM scal3r_nn)
+
+# Parity with the reference's streaming loop on ../shared/fixtures/cut3r_tiny_pipeline
+# ($SCAL3R_PIPELINE_FIXTURE): references, keyframes, overlap scores, chained poses.
+scal3r_add_test(MODULE pipeline NAME pipeline_parity_test SRCS pipeline_parity_test.cc
+  DEPS scal3r::pipeline nlohmann_json::nlohmann_json)
+if(TARGET scal3r_pipeline_pipeline_parity_test)
+  target_precompile_headers(scal3r_pipeline_pipeline_parity_test REUSE_FROM scal3r_nn)
+endif()

@@ -1,0 +1,186 @@
+#include "scal3r/pipeline/online_pipeline.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "scal3r/geometry/rotation.h"
+#include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
+
+namespace scal3r {
+namespace {
+
+Rigid3d RigidFromTensor(const torch::Tensor& T) {  // [4, 4]
+  const torch::Tensor t = T.to(torch::kFloat64).contiguous().cpu();
+  Eigen::Matrix4d m;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) m(r, c) = t[r][c].item<double>();
+  }
+  return Rigid3d::FromMatrix(m);
+}
+
+}  // namespace
+
+bool OnlinePipelineOptions::Check() const {
+  SCAL3R_CHECK_OPTION_GE(subsample, 1);
+  SCAL3R_CHECK_OPTION_GE(descriptor_size, 14);
+  return buffer.Check() && keyframes.Check() && pgo.Check() && loop.Check();
+}
+
+OnlinePipeline::OnlinePipeline(nn::Cut3rModel model, const OnlinePipelineOptions& options,
+                               int64_t expected_views, nn::LoopDescriptorModel loop_model)
+    : options_(options),
+      model_(model),
+      stream_(model),
+      loop_model_(std::move(loop_model)),
+      buffer_(options.buffer),
+      selector_(options.keyframes) {
+  SCAL3R_THROW_CHECK(options_.Check()) << "invalid OnlinePipelineOptions";
+  SCAL3R_THROW_CHECK(!options_.enable_loop_closure || !loop_model_.is_empty())
+      << "loop closure needs the loop descriptor model (--loop-weights)";
+  gate_ = options_.gate == OnlinePipelineOptions::Gate::kOn ||
+          (options_.gate == OnlinePipelineOptions::Gate::kAuto && model_->config.relative_pose &&
+           expected_views > 60);
+  if (options_.enable_loop_closure) {
+    LoopDetectorOptions loop = options_.loop;
+    loop.num_init_frames = options_.keyframes.num_init_frames;
+    loop_detector_ = std::make_unique<LoopDetector>(loop);
+  }
+  if (options_.enable_pgo) graph_ = std::make_unique<OnlinePoseGraph>(options_.pgo);
+}
+
+ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, bool update) {
+  ViewResult r;
+  const frame_t t = next_view_++;
+  r.view = t;
+  // 3. References (loop keyframes come from the archive through the token store).
+  r.references = buffer_.Select(t);
+  std::vector<torch::Tensor> refs;
+  for (const frame_t ref : r.references.model_order) refs.push_back(tokens_.at(ref));
+  // 4. Backbone.
+  Timer timer;
+  r.frame = stream_.Step(image, refs, reset);
+  r.forward_s = timer.ElapsedSeconds();
+  // 5. The view joins the buffer.
+  buffer_.Append(t);
+  tokens_[t] = r.frame.camera_token;
+
+  // 6a. Chaining from the first non-loop reference with a pose (most recent first).
+  const std::set<frame_t> loops(r.references.loop_references.begin(), r.references.loop_references.end());
+  std::vector<Rigid3d> cur_from_ref;
+  for (size_t k = 0; k < r.references.model_order.size(); ++k) {
+    cur_from_ref.push_back(RigidFromTensor(r.frame.relative_poses[0][static_cast<int64_t>(k)]));
+  }
+  std::optional<size_t> chained;
+  for (size_t k = 0; k < cur_from_ref.size(); ++k) {
+    const frame_t ref = r.references.model_order[k];
+    if (loops.count(ref) == 0 && chain_.count(ref) > 0) {
+      chained = k;
+      break;
+    }
+  }
+  const frame_t ref0 = chained ? r.references.model_order[*chained] : t - 1;
+  if (t == 0) {
+    r.chain_world_from_cam = Rigid3d();
+  } else if (chained) {
+    r.chain_world_from_cam = chain_.at(ref0) * cur_from_ref[*chained].Inverse();
+  } else {
+    r.chain_world_from_cam = chain_.count(t - 1) ? chain_.at(t - 1) : Rigid3d();
+  }
+  chain_[t] = r.chain_world_from_cam;
+
+  // 6b. Online pose graph.
+  timer.Restart();
+  if (graph_) {
+    const std::map<frame_t, Rigid3d>& history = pgo_history_;
+    Rigid3d initial;
+    if (t == 0) {
+      initial = Rigid3d();
+    } else if (chained) {
+      initial = history.at(ref0) * cur_from_ref[*chained].Inverse();
+    } else {
+      initial = history.count(t - 1) ? history.at(t - 1) : Rigid3d();
+    }
+    std::vector<PoseGraphFactor> factors;
+    if (t == 0) factors.push_back(AnchorPrior(0, Rigid3d()));
+    for (size_t k = 0; k < cur_from_ref.size(); ++k) {
+      const frame_t ref = r.references.model_order[k];
+      if (loops.count(ref) > 0) {
+        if (auto loop = LoopFactor(ref, t, cur_from_ref[k], 45.0, 20.0, options_.noise)) factors.push_back(*loop);
+      } else {
+        factors.push_back(RelativePoseFactor(ref, t, cur_from_ref[k], 1.0, options_.noise));
+      }
+    }
+    if (t > 0 && cur_from_ref.empty()) factors.push_back(IdentityFactor(t - 1, t, options_.noise));
+    graph_->Update(t, initial, factors);
+    // Read back the buffer of the previous pruning and the new view.
+    std::vector<frame_t> read = last_pruned_;
+    read.push_back(t);
+    for (const frame_t v : read) {
+      if (graph_->estimates().count(v)) pgo_history_[v] = graph_->Estimate(v);
+    }
+    r.world_from_cam = pgo_history_.at(t);
+  } else {
+    pgo_history_[t] = r.chain_world_from_cam;
+    r.world_from_cam = r.chain_world_from_cam;
+  }
+  online_.push_back(r.world_from_cam);
+  r.pgo_s = timer.ElapsedSeconds();
+
+  // 6c. Keyframe decision on the subsampled self point map.
+  timer.Restart();
+  {
+    const int64_t s = options_.subsample;
+    const torch::Tensor pts = r.frame.head.pts3d_in_self_view[0]
+                                  .slice(0, 0, torch::indexing::None, s)
+                                  .slice(1, 0, torch::indexing::None, s)
+                                  .reshape({-1, 3}).to(torch::kFloat32).contiguous().cpu();
+    const torch::Tensor conf_full = r.frame.head.conf_self[0].to(torch::kFloat32).contiguous().cpu();
+    const torch::Tensor conf = conf_full.slice(0, 0, torch::indexing::None, s)
+                                   .slice(1, 0, torch::indexing::None, s).reshape({-1}).contiguous();
+    std::vector<Eigen::Vector3f> points(static_cast<size_t>(pts.size(0)));
+    std::memcpy(points.data(), pts.data_ptr<float>(), points.size() * sizeof(Eigen::Vector3f));
+    std::vector<float> confidence(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
+    std::vector<float> all(conf_full.data_ptr<float>(), conf_full.data_ptr<float>() + conf_full.numel());
+    r.keyframe = selector_.Process(t, points, confidence, r.world_from_cam, LowerMedian(all),
+                                   last_pruned_);
+    if (r.keyframe.is_keyframe) keyframes_.insert(t);
+  }
+  r.keyframe_s = timer.ElapsedSeconds();
+
+  // 6d. Loop query on keyframes.
+  timer.Restart();
+  if (loop_detector_ && r.keyframe.is_keyframe) {
+    c10::InferenceMode guard;
+    const torch::Tensor d = loop_model_(image, options_.descriptor_size).descriptor[0].to(torch::kFloat32).contiguous().cpu();
+    const Eigen::VectorXf descriptor = Eigen::Map<const Eigen::VectorXf>(d.data_ptr<float>(), d.numel());
+    r.loops = loop_detector_->ProcessKeyframe(t, descriptor, [&](frame_t past) { return buffer_.InArchive(past); });
+    for (const LoopCandidate& c : r.loops) buffer_.AddLoopCandidate(c.past_frame);
+  }
+  r.loop_s = timer.ElapsedSeconds();
+
+  // 7-9. Pruning, gated state commit, reset.
+  buffer_.Prune(keyframes_);
+  last_pruned_ = buffer_.indices();
+  r.state_committed = update && (!gate_ || r.keyframe.is_keyframe);
+  if (r.state_committed) {
+    stream_.Commit();
+  } else {
+    stream_.Discard();
+  }
+  if (reset) {
+    stream_.Reset();
+    buffer_.Reset();
+  }
+  return r;
+}
+
+std::vector<Rigid3d> OnlinePipeline::Finalize() {
+  if (!graph_) return online_;
+  graph_->Finalize();
+  std::vector<Rigid3d> poses;
+  for (frame_t v = 0; v < next_view_; ++v) poses.push_back(graph_->Estimate(v));
+  return poses;
+}
+
+}  // namespace scal3r

@@ -1,0 +1,93 @@
+// The online reconstruction loop of Scal3R (paper Algorithm 1; scal3r-cut3r.md sections 2-4), in
+// the reference's per-view order: references from the pose-token buffer (with loop
+// re-injection), the backbone with relative-pose queries, chaining, the online pose graph, the
+// keyframe decision by 3-D overlap, loop queries on keyframes, buffer pruning, keyframe-gated
+// state commits, and resets.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "scal3r/backend/online_pose_graph.h"
+#include "scal3r/backend/scal3r_factors.h"
+#include "scal3r/geometry/rigid3.h"
+#include "scal3r/mapping/keyframe_selector.h"
+#include "scal3r/mapping/loop_detector.h"
+#include "scal3r/mapping/reference_buffer.h"
+#include "scal3r/nn/cut3r_model.h"
+#include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/loop_descriptor.h"
+
+namespace scal3r {
+
+struct OnlinePipelineOptions {
+  ReferenceBufferOptions buffer;
+  KeyframeSelectorOptions keyframes;
+  int subsample = 4;  // keyframe geometry uses every subsample-th row and column. >= 1
+  bool enable_pgo = true;
+  OnlinePoseGraphOptions pgo;
+  RelativePoseNoise noise;
+  // Keyframe-gated state writes: automatic = on for more than 60 views (relative-pose mode).
+  enum class Gate { kAuto, kOn, kOff };
+  Gate gate = Gate::kAuto;
+  bool enable_loop_closure = false;
+  LoopDetectorOptions loop;
+  int descriptor_size = 336;
+
+  bool Check() const;
+};
+
+struct ViewResult {
+  frame_t view = 0;
+  ReferenceSelection references;
+  nn::Cut3rFrameOutput frame;   // backbone outputs
+  Rigid3d chain_world_from_cam;  // pure chain
+  Rigid3d world_from_cam;        // online estimate (PGO) or the chain without PGO
+  KeyframeDecision keyframe;
+  std::vector<LoopCandidate> loops;
+  bool state_committed = false;
+  double forward_s = 0.0, keyframe_s = 0.0, pgo_s = 0.0, loop_s = 0.0;
+};
+
+class OnlinePipeline {
+ public:
+  // expected_views: the sequence length, for the automatic gate rule (0 if unknown: gate off).
+  OnlinePipeline(nn::Cut3rModel model, const OnlinePipelineOptions& options, int64_t expected_views,
+                 nn::LoopDescriptorModel loop_model = nn::LoopDescriptorModel(nullptr));
+
+  // One view: image [1, 3, H, W] in [-1, 1]; reset: the view is flagged reset (state, memory and
+  // buffer clear after it); update: the view may write the state.
+  ViewResult ProcessView(const torch::Tensor& image, bool reset = false, bool update = true);
+
+  // Finishes the pose graph and returns the final pose of every view processed.
+  std::vector<Rigid3d> Finalize();
+
+  const std::set<frame_t>& keyframes() const { return keyframes_; }
+  int64_t num_views() const { return next_view_; }
+
+ private:
+  OnlinePipelineOptions options_;
+  nn::Cut3rModel model_;
+  nn::Cut3rStream stream_;
+  nn::LoopDescriptorModel loop_model_;
+  ReferenceBuffer buffer_;
+  KeyframeSelector selector_;
+  std::unique_ptr<LoopDetector> loop_detector_;
+  std::unique_ptr<OnlinePoseGraph> graph_;
+  bool gate_ = false;
+  frame_t next_view_ = 0;
+  std::map<frame_t, torch::Tensor> tokens_;         // camera token per view ([1, D]), kept for archive
+  std::map<frame_t, Rigid3d> chain_, pgo_history_;  // pure chain, PGO-refined history
+  std::vector<Rigid3d> online_;                     // per view
+  std::set<frame_t> keyframes_;
+  // `_buffer_indices` of the reference: the buffer right after the previous view's pruning (a
+  // reset empties the buffer but not this list); PGO read-back and keyframe syncing use it.
+  std::vector<frame_t> last_pruned_;
+};
+
+}  // namespace scal3r
