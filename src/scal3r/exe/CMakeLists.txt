@@ -1,6 +1,6 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc
-  PUBLIC_DEPS scal3r::eval scal3r::backend scal3r::mapping scal3r::nn scal3r::util
+  SRCS command.cc run.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc
+  PUBLIC_DEPS scal3r::eval scal3r::pipeline scal3r::backend scal3r::mapping scal3r::nn scal3r::util
   PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
 target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)
 
@@ -16,7 +16,7 @@ set_target_properties(scal3r PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${PROJECT_BINA
 # Tests that run the real binary as a user does (exit codes, messages, outputs).
 function(scal3r_add_cli_test name)
   scal3r_add_test(MODULE exe NAME ${name} SRCS ${name}.cc
-    DEPS scal3r::util nlohmann_json::nlohmann_json)
+    DEPS scal3r::util nlohmann_json::nlohmann_json ${ARGN})
   if(SCAL3R_BUILD_TESTS)
     target_compile_definitions(scal3r_exe_${name} PRIVATE SCAL3R_BINARY="$<TARGET_FILE:scal3r>")
     add_dependencies(scal3r_exe_${name} scal3r)
@@ -26,3 +26,4 @@ endfunction()
 scal3r_add_cli_test(eval_cli_test)
 scal3r_add_cli_test(checkpoint_cli_test)
 scal3r_add_cli_test(pgo_cli_test)
+scal3r_add_cli_test(run_cli_test opencv_core opencv_imgcodecs opencv_videoio)

@@ -18,6 +18,7 @@ struct Command {
 
 const std::vector<Command>& Commands() {
   static const std::vector<Command> commands = {
+      {"run", &scal3r::RunRun, "Online reconstruction of an image folder or a video"},
       {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},

@@ -1,6 +1,6 @@
 # The online pipeline (libtorch through nn/).
 scal3r_add_library(NAME pipeline
-  SRCS online_pipeline.cc
+  SRCS online_pipeline.cc reconstruction.cc
   PUBLIC_DEPS scal3r::nn scal3r::backend scal3r::mapping)
 target_precompile_headers(scal3r_pipeline REUSE_FROM scal3r_nn)
 

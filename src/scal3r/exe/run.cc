@@ -1,0 +1,80 @@
+// scal3r run: online reconstruction of an image folder or a video (see pipeline/reconstruction.h).
+#include <unistd.h>
+
+#include <cstdio>
+#include <string>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <torch/torch.h>
+
+#include "scal3r/exe/command.h"
+#include "scal3r/pipeline/reconstruction.h"
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+
+int RunRun(int argc, char** argv) {
+  CLI::App app("Online 3D reconstruction (Scal3R) of an image folder or a video.", "scal3r run");
+  ReconstructionOptions o;
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::string gate = "auto";
+  bool skip_pgo = false, no_relative_pose = false;
+  app.add_option("--input", o.input, "Image folder (sorted by name) or video file")->required();
+  app.add_option("--weights", o.weights, "Scal3R-CUT3R (or CUT3R) checkpoint: .pth or .safetensors")->required();
+  app.add_option("--loop-weights", o.loop_weights, "dino_salad.ckpt: enables loop closure");
+  app.add_option("--loop-backbone", o.loop_backbone, "dinov2_vitb14_pretrain.pth, if dino_salad.ckpt lacks the backbone");
+  app.add_option("--out", o.out, "Output folder")->capture_default_str();
+  app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
+  app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  app.add_option("--size", o.size, "Preprocessing: 512 (long side) or 224")->check(CLI::IsMember({512, 224}))->capture_default_str();
+  app.add_option("--frame-interval", o.frames.frame_interval, "Use every n-th frame")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--max-frames", o.frames.max_frames, "Stop after n frames (0: all)")->check(CLI::NonNegativeNumber);
+  app.add_option("--reset-interval", o.reset_interval, "Reset the backbone state every n frames (0: never)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--kf-window", o.pipeline.buffer.kf_window, "Keyframes kept as references")->capture_default_str();
+  app.add_option("--max-ref-frames", o.pipeline.buffer.max_ref_frames, "References per frame")->capture_default_str();
+  app.add_option("--nkf-buffer-size", o.pipeline.buffer.nkf_buffer_size, "Non-keyframes kept as references")
+      ->capture_default_str();
+  app.add_option("--num-init-frames", o.pipeline.keyframes.num_init_frames, "Leading frames that are keyframes")
+      ->capture_default_str();
+  app.add_option("--keyframe-overlap-thr", o.pipeline.keyframes.overlap_threshold, "Keyframe overlap threshold")
+      ->capture_default_str();
+  app.add_option("--kf-gate", gate, "Keyframe-gated state writes: auto (more than 60 views), on, off")
+      ->check(CLI::IsMember({"auto", "on", "off"}))
+      ->capture_default_str();
+  app.add_option("--loop-threshold", o.pipeline.loop.similarity_threshold, "Loop similarity threshold")->capture_default_str();
+  app.add_option("--loop-gap", o.pipeline.loop.temporal_gap, "Minimum loop gap in frames")->capture_default_str();
+  app.add_flag("--skip-pgo", skip_pgo, "Pure chaining of relative poses (no pose graph)");
+  app.add_flag("--no-relative-pose", no_relative_pose, "CUT3R's own absolute poses (global-anchor baseline)");
+  app.add_flag("--kitti", o.kitti_trajectory, "Also write trajectory.kitti");
+  app.add_option("--point-confidence", o.point_confidence, "Fused cloud: confidence threshold")->capture_default_str();
+  app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  o.pipeline.enable_pgo = !skip_pgo;
+  o.relative_pose = !no_relative_pose;
+  o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
+                                 : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
+  torch::set_num_threads(threads);
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  return RunGuarded([&] {
+    const ReconstructionSummary s = RunReconstruction(o, [&](int64_t done, int64_t total) {
+      if (tty) {
+        std::fprintf(stderr, "\r[scal3r run] frame %lld/%lld", static_cast<long long>(done), static_cast<long long>(total));
+      } else {
+        std::fprintf(stderr, "[scal3r run] frame %lld/%lld\n", static_cast<long long>(done), static_cast<long long>(total));
+      }
+      std::fflush(stderr);
+    });
+    if (tty) std::fprintf(stderr, "\n");
+    std::printf("scal3r run: %lld frames (%lld views), %lld keyframes, %lld loops, %lld points, %.1f s (%.2f fps)\n"
+                "  outputs in %s: trajectory.tum, keyframes.txt, points.ply, run.json\n",
+                static_cast<long long>(s.frames), static_cast<long long>(s.views), static_cast<long long>(s.keyframes),
+                static_cast<long long>(s.loops), static_cast<long long>(s.points), s.seconds,
+                static_cast<double>(s.frames) / s.seconds, o.out.string().c_str());
+    return kExitSuccess;
+  });
+}
+
+}  // namespace scal3r

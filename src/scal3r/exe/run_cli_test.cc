@@ -1,0 +1,128 @@
+// `scal3r run` end to end on the tiny fixture model ($SCAL3R_CUT3R_FIXTURE, default
+// ../shared/fixtures/cut3r_tiny) with generated frames: an image folder with resets, a video,
+// and bad input.
+#include <cmath>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "scal3r/exe/cli_test_utils.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/testing.h"
+
+namespace scal3r {
+namespace {
+
+cv::Mat Frame(int i, int w = 96, int h = 64) {
+  cv::Mat m(h, w, CV_8UC3);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      m.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>((x * 3 + i * 5) % 256), static_cast<uint8_t>((y * 4 + i * 3) % 256),
+                                        static_cast<uint8_t>(128 + 100 * std::sin((x + y + i * 4) / 9.0)));
+    }
+  }
+  return m;
+}
+
+class RunCliTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = testing::MakeTempDir("run_cli");
+    weights_ = testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny") / "model.pth";
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::filesystem::path Frames(const std::string& name, int n) {
+    const auto folder = dir_ / name;
+    std::filesystem::create_directories(folder);
+    for (int i = 0; i < n; ++i) {
+      char file[32];
+      std::snprintf(file, sizeof(file), "%04d.png", i);
+      cv::imwrite((folder / file).string(), Frame(i));
+    }
+    return folder;
+  }
+  std::filesystem::path dir_, weights_;
+};
+
+TEST_F(RunCliTest, ImageFolderWithResets) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const auto frames = Frames("frames", 8);
+  const auto out = dir_ / "out";
+  const testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", frames.string(), "--weights", weights_.string(), "--out", out.string(), "--reset-interval", "4",
+       "--num-init-frames", "2", "--threads", "2"},
+      dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // The trajectory: one pose per input frame (overlap views removed), read back by scal3r eval.
+  const testing::CliResult eval = testing::RunScal3r(
+      {"eval", "ate", "--gt", (out / "trajectory.tum").string(), "--est", (out / "trajectory.tum").string(),
+       "--format", "tum", "--json", (dir_ / "ate.json").string()},
+      dir_);
+  ASSERT_EQ(eval.exit_code, 0) << eval.err;
+  EXPECT_EQ(nlohmann::json::parse(ReadFileToString(dir_ / "ate.json"))["pairs"].get<int>(), 8);
+  // run.json: summary and per-view timings.
+  const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
+  EXPECT_EQ(report["summary"]["frames"].get<int>(), 8);
+  EXPECT_EQ(report["summary"]["views"].get<int>(), 10);  // two overlap views after resets
+  EXPECT_EQ(report["frames"].size(), 10u);
+  for (const char* key : {"forward_s", "keyframe_s", "pgo_s", "loop_s"}) EXPECT_TRUE(report["frames"][0].contains(key)) << key;
+  EXPECT_GT(report["summary"]["fps"].get<double>(), 0.0);
+  // The point cloud: binary little-endian PLY, x y z float + uchar rgb, size consistent.
+  const std::string ply = ReadFileToString(out / "points.ply");
+  ASSERT_EQ(ply.rfind("ply\nformat binary_little_endian 1.0\n", 0), 0u);
+  const size_t header_end = ply.find("end_header\n") + 11;
+  const size_t count_at = ply.find("element vertex ") + 15;
+  const long count = std::stol(ply.substr(count_at));
+  EXPECT_GT(count, 0);
+  EXPECT_EQ(ply.size() - header_end, static_cast<size_t>(count) * 15);
+  EXPECT_FALSE(ReadFileToString(out / "keyframes.txt").empty());
+}
+
+TEST_F(RunCliTest, Video) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const auto video = dir_ / "clip.avi";
+  {
+    cv::VideoWriter writer(video.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10, cv::Size(96, 64));
+    ASSERT_TRUE(writer.isOpened());
+    for (int i = 0; i < 6; ++i) writer.write(Frame(i));
+  }
+  const auto out = dir_ / "video_out";
+  const testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", video.string(), "--weights", weights_.string(), "--out", out.string(), "--frame-interval", "2"},
+      dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
+  EXPECT_EQ(report["summary"]["frames"].get<int>(), 3);
+}
+
+TEST_F(RunCliTest, BadInputIsNamed) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const auto frames = Frames("ok", 2);
+  testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", frames.string(), "--weights", (dir_ / "missing.pth").string(), "--out", (dir_ / "o").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("missing.pth"), std::string::npos) << r.err;
+  std::filesystem::create_directories(dir_ / "empty");
+  r = testing::RunScal3r({"run", "--input", (dir_ / "empty").string(), "--weights", weights_.string(), "--out",
+                          (dir_ / "o").string()},
+                         dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("no images"), std::string::npos) << r.err;
+  // A frame of another size stops the run with its name; the partial trajectory stays readable.
+  const auto mixed = Frames("mixed", 3);
+  cv::imwrite((mixed / "0003.png").string(), Frame(3, 64, 96));
+  const auto out = dir_ / "mixed_out";
+  r = testing::RunScal3r({"run", "--input", mixed.string(), "--weights", weights_.string(), "--out", out.string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("0003.png"), std::string::npos) << r.err;
+  const testing::CliResult eval = testing::RunScal3r(
+      {"eval", "ate", "--gt", (out / "trajectory.tum").string(), "--est", (out / "trajectory.tum").string(), "--format", "tum"},
+      dir_);
+  EXPECT_EQ(eval.exit_code, 0) << eval.err;
+}
+
+}  // namespace
+}  // namespace scal3r

@@ -1,0 +1,103 @@
+#include "scal3r/io/frame_source.h"
+
+#include <algorithm>
+#include <cctype>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+namespace {
+
+bool IsImageFile(const std::filesystem::path& p) {
+  std::string ext = p.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".bmp";
+}
+
+class FolderSource : public FrameSource {
+ public:
+  FolderSource(const std::filesystem::path& dir, const FrameSourceOptions& o) {
+    std::vector<std::filesystem::path> all;
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+      if (entry.is_regular_file() && IsImageFile(entry.path())) all.push_back(entry.path());
+    }
+    std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.filename() < b.filename(); });
+    SCAL3R_THROW_CHECK(!all.empty()) << dir.string() << ": no images (jpg, jpeg, png, bmp) in the folder";
+    for (size_t i = 0; i < all.size(); i += static_cast<size_t>(o.frame_interval)) {
+      files_.push_back({all[i], static_cast<int64_t>(i)});
+      if (o.max_frames > 0 && static_cast<int>(files_.size()) >= o.max_frames) break;
+    }
+  }
+  std::optional<SourceFrame> Next() override {
+    if (next_ >= files_.size()) return std::nullopt;
+    const auto& [path, index] = files_[next_++];
+    return SourceFrame{ReadImageRgb(path), path.filename().string(), index};
+  }
+  int64_t size_hint() const override { return static_cast<int64_t>(files_.size()); }
+
+ private:
+  std::vector<std::pair<std::filesystem::path, int64_t>> files_;
+  size_t next_ = 0;
+};
+
+class VideoSource : public FrameSource {
+ public:
+  VideoSource(const std::filesystem::path& path, const FrameSourceOptions& o) : options_(o), path_(path) {
+    SCAL3R_THROW_CHECK(capture_.open(path.string())) << path.string() << ": cannot open the video";
+    const double count = capture_.get(cv::CAP_PROP_FRAME_COUNT);
+    if (count > 0) {
+      hint_ = (static_cast<int64_t>(count) + o.frame_interval - 1) / o.frame_interval;
+      if (o.max_frames > 0) hint_ = std::min<int64_t>(hint_, o.max_frames);
+    }
+  }
+  std::optional<SourceFrame> Next() override {
+    if (options_.max_frames > 0 && returned_ >= options_.max_frames) return std::nullopt;
+    cv::Mat bgr;
+    while (true) {
+      if (!capture_.read(bgr) || bgr.empty()) return std::nullopt;
+      const int64_t index = position_++;
+      if (index % options_.frame_interval != 0) continue;
+      cv::Mat rgb;
+      cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+      SourceFrame frame;
+      frame.index = index;
+      frame.name = "frame_" + std::to_string(index);
+      frame.image.width = rgb.cols;
+      frame.image.height = rgb.rows;
+      frame.image.pixels.resize(static_cast<size_t>(rgb.cols) * rgb.rows * 3);
+      for (int y = 0; y < rgb.rows; ++y) {
+        std::copy(rgb.ptr<uint8_t>(y), rgb.ptr<uint8_t>(y) + 3 * rgb.cols,
+                  frame.image.pixels.begin() + static_cast<long>(y) * 3 * rgb.cols);
+      }
+      ++returned_;
+      return frame;
+    }
+  }
+  int64_t size_hint() const override { return hint_; }
+
+ private:
+  FrameSourceOptions options_;
+  std::filesystem::path path_;
+  cv::VideoCapture capture_;
+  int64_t position_ = 0, returned_ = 0, hint_ = 0;
+};
+
+}  // namespace
+
+bool FrameSourceOptions::Check() const {
+  SCAL3R_CHECK_OPTION_GE(frame_interval, 1);
+  SCAL3R_CHECK_OPTION_GE(max_frames, 0);
+  return true;
+}
+
+std::unique_ptr<FrameSource> FrameSource::Open(const std::filesystem::path& path, const FrameSourceOptions& options) {
+  SCAL3R_THROW_CHECK(options.Check()) << "invalid FrameSourceOptions";
+  SCAL3R_THROW_CHECK(std::filesystem::exists(path)) << path.string() << ": no such file or folder";
+  if (std::filesystem::is_directory(path)) return std::make_unique<FolderSource>(path, options);
+  return std::make_unique<VideoSource>(path, options);
+}
+
+}  // namespace scal3r

@@ -1,0 +1,191 @@
+#include "scal3r/pipeline/reconstruction.h"
+
+#include <cstdio>
+#include <array>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "scal3r/io/ply_writer.h"
+#include "scal3r/io/trajectory_io.h"
+#include "scal3r/nn/cut3r_loader.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
+
+namespace scal3r {
+namespace {
+
+struct KeyframePoints {
+  frame_t view = 0;
+  std::vector<Eigen::Vector3f> points;  // camera frame
+  std::vector<std::array<uint8_t, 3>> colors;
+};
+
+Rigid3d PoseFromCut3r(const torch::Tensor& camera_pose) {  // [7]: t, qw qx qy qz
+  const torch::Tensor p = camera_pose.to(torch::kFloat64).cpu();
+  const Eigen::Quaterniond q(p[3].item<double>(), p[4].item<double>(), p[5].item<double>(), p[6].item<double>());
+  return Rigid3d(q.normalized(), Eigen::Vector3d(p[0].item<double>(), p[1].item<double>(), p[2].item<double>()));
+}
+
+}  // namespace
+
+bool ReconstructionOptions::Check() const {
+  SCAL3R_CHECK_OPTION_GE(reset_interval, 0);
+  SCAL3R_CHECK_OPTION_GE(point_subsample, 1);
+  return frames.Check() && pipeline.Check();
+}
+
+ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
+                                        const std::function<void(int64_t, int64_t)>& progress) {
+  SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
+  SCAL3R_THROW_CHECK(o.size == 512 || o.size == 224) << "--size must be 512 or 224 (got " << o.size << ")";
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  const Timer total;
+  auto source = FrameSource::Open(o.input, o.frames);
+  nn::Cut3rLoadOptions load;
+  load.device = torch::Device(o.device);
+  nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
+  OnlinePipelineOptions pipeline_options = o.pipeline;
+  nn::LoopDescriptorModel loop_model(nullptr);
+  if (!o.loop_weights.empty()) {
+    nn::LoopDescriptorLoadOptions lo;
+    lo.device = load.device;
+    loop_model = nn::LoadLoopDescriptorModel(o.loop_weights, o.loop_backbone, lo);
+    pipeline_options.enable_loop_closure = true;
+  }
+  const int64_t expected_frames = source->size_hint();
+  int64_t expected_views = expected_frames;
+  if (o.reset_interval > 0) expected_views += expected_frames / o.reset_interval;
+  OnlinePipeline pipeline(model.model, pipeline_options, expected_views, loop_model);
+
+  std::filesystem::create_directories(o.out);
+  std::ofstream partial_trajectory(o.out / "trajectory.tum", std::ios::trunc);
+  std::ofstream partial_keyframes(o.out / "keyframes.txt", std::ios::trunc);
+  SCAL3R_THROW_CHECK(partial_trajectory.good() && partial_keyframes.good())
+      << o.out.string() << ": cannot write the outputs";
+
+  ReconstructionSummary summary;
+  std::vector<bool> is_overlap;        // per view
+  std::vector<int64_t> frame_of_view;  // source index per view
+  std::vector<Rigid3d> absolute;       // CUT3R poses per view
+  std::vector<KeyframePoints> clouds;
+  nlohmann::ordered_json timings = nlohmann::ordered_json::array();
+  int first_width = -1, first_height = -1;
+  std::string first_name;
+  while (auto frame = source->Next()) {
+    const PreprocessedImage pre = PreprocessLikeCut3r(frame->image, o.size);
+    if (first_width < 0) {
+      first_width = pre.image.width;
+      first_height = pre.image.height;
+      first_name = frame->name;
+    }
+    SCAL3R_THROW_CHECK(pre.image.width == first_width && pre.image.height == first_height)
+        << frame->name << ": preprocessed to " << pre.image.width << "x" << pre.image.height << ", but "
+        << first_name << " gave " << first_width << "x" << first_height << " (frames must share one size)";
+    const std::vector<float> planes = NormalizeToPlanes(pre.image);
+    const torch::Tensor image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, first_height, first_width})
+                                    .clone()
+                                    .to(load.device);
+    const bool reset = o.reset_interval > 0 && (summary.frames + 1) % o.reset_interval == 0;
+    ++summary.frames;
+    // A reset view is followed by an overlap view (the same image, reset off).
+    for (int copy = 0; copy < (reset ? 2 : 1); ++copy) {
+      const ViewResult r = pipeline.ProcessView(image, reset && copy == 0, true);
+      is_overlap.push_back(copy == 1);
+      frame_of_view.push_back(frame->index);
+      absolute.push_back(PoseFromCut3r(r.frame.head.camera_pose[0]));
+      summary.loops += static_cast<int64_t>(r.loops.size());
+      if (r.keyframe.is_keyframe) {
+        KeyframePoints kp;
+        kp.view = r.view;
+        const torch::Tensor pts = r.frame.head.pts3d_in_self_view[0].to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor conf = r.frame.head.conf_self[0].to(torch::kFloat32).cpu().contiguous();
+        const float* P = pts.data_ptr<float>();
+        const float* C = conf.data_ptr<float>();
+        for (int y = 0; y < first_height; y += o.point_subsample) {
+          for (int x = 0; x < first_width; x += o.point_subsample) {
+            const size_t i = static_cast<size_t>(y) * first_width + x;
+            if (!(C[i] > o.point_confidence)) continue;
+            kp.points.emplace_back(P[3 * i], P[3 * i + 1], P[3 * i + 2]);
+            kp.colors.push_back({pre.image.at(x, y, 0), pre.image.at(x, y, 1), pre.image.at(x, y, 2)});
+          }
+        }
+        clouds.push_back(std::move(kp));
+        partial_keyframes << r.view << "\n" << std::flush;
+      }
+      if (!is_overlap.back()) {
+        const Rigid3d& x = r.world_from_cam;
+        const Eigen::Quaterniond& q = x.rotation().quaternion();
+        partial_trajectory << frame->index << " " << FormatDouble(x.translation().x()) << " "
+                           << FormatDouble(x.translation().y()) << " " << FormatDouble(x.translation().z()) << " "
+                           << FormatDouble(q.x()) << " " << FormatDouble(q.y()) << " " << FormatDouble(q.z()) << " "
+                           << FormatDouble(q.w()) << "\n"
+                           << std::flush;
+      }
+      timings.push_back({{"view", r.view}, {"frame", frame->index}, {"forward_s", r.forward_s},
+                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
+                         {"keyframe", r.keyframe.is_keyframe}});
+      ++summary.views;
+    }
+    if (progress) progress(summary.frames, expected_frames);
+  }
+  partial_trajectory.close();
+  partial_keyframes.close();
+  SCAL3R_THROW_CHECK(summary.frames > 0) << o.input.string() << ": no frames";
+
+  // Final poses: the optimised graph, the chain (PGO off) or CUT3R's own poses.
+  std::vector<Rigid3d> poses = pipeline.Finalize();
+  if (!o.relative_pose) poses = absolute;
+  Trajectory trajectory;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    if (is_overlap[v]) continue;
+    trajectory.timestamps_s.push_back(static_cast<double>(frame_of_view[v]));
+    trajectory.world_from_cam.push_back(poses[v].ToMatrix());
+  }
+  WriteTumTrajectory(o.out / "trajectory.tum", trajectory);
+  if (o.kitti_trajectory) WriteKittiTrajectory(o.out / "trajectory.kitti", trajectory);
+  std::string keyframes;
+  for (const frame_t k : pipeline.keyframes()) keyframes += std::to_string(k) + "\n";
+  WriteFileAtomically(o.out / "keyframes.txt", keyframes);
+  std::vector<ColoredPoint> cloud;
+  for (const KeyframePoints& kp : clouds) {
+    const Rigid3d& world_from_cam = poses[static_cast<size_t>(kp.view)];
+    for (size_t i = 0; i < kp.points.size(); ++i) {
+      ColoredPoint p;
+      p.position = (world_from_cam * kp.points[i].cast<double>()).cast<float>();
+      p.r = kp.colors[i][0];
+      p.g = kp.colors[i][1];
+      p.b = kp.colors[i][2];
+      cloud.push_back(p);
+    }
+  }
+  WritePly(o.out / "points.ply", cloud);
+  summary.points = static_cast<int64_t>(cloud.size());
+  summary.keyframes = static_cast<int64_t>(pipeline.keyframes().size());
+  summary.seconds = total.ElapsedSeconds();
+
+  nlohmann::ordered_json report;
+  report["options"] = {{"input", o.input.string()}, {"weights", o.weights.string()},
+                       {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
+                       {"size", o.size}, {"frame_interval", o.frames.frame_interval},
+                       {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
+                       {"relative_pose", o.relative_pose}, {"pgo", o.pipeline.enable_pgo},
+                       {"loop_closure", pipeline_options.enable_loop_closure},
+                       {"kf_window", o.pipeline.buffer.kf_window},
+                       {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
+                       {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
+                       {"num_init_frames", o.pipeline.keyframes.num_init_frames},
+                       {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
+                       {"device", o.device}, {"model_string", model.model_string}};
+  report["summary"] = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
+                       {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds},
+                       {"fps", static_cast<double>(summary.frames) / summary.seconds},
+                       {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
+                       {"frame_hw", {first_height, first_width}}};
+  report["frames"] = timings;
+  WriteFileAtomically(o.out / "run.json", report.dump(2) + "\n");
+  return summary;
+}
+
+}  // namespace scal3r
