@@ -11,3 +11,7 @@ scal3r_add_test(MODULE pipeline NAME pipeline_parity_test SRCS pipeline_parity_t
 if(TARGET scal3r_pipeline_pipeline_parity_test)
   target_precompile_headers(scal3r_pipeline_pipeline_parity_test REUSE_FROM scal3r_nn)
 endif()
+scal3r_add_test(MODULE pipeline NAME loop_injection_test SRCS loop_injection_test.cc DEPS scal3r::pipeline)
+if(TARGET scal3r_pipeline_loop_injection_test)
+  target_precompile_headers(scal3r_pipeline_loop_injection_test REUSE_FROM scal3r_nn)
+endif()
