@@ -20,6 +20,11 @@ int RunRun(int argc, char** argv) {
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::string gate = "auto";
   bool skip_pgo = false, no_relative_pose = false;
+  std::string preset = "default";
+  app.add_option("--preset", preset, "Per-dataset settings: default, tum, scannet, sintel, vkitti, kitti "
+                 "(explicit flags override them)")
+      ->check(CLI::IsMember({"default", "tum", "scannet", "sintel", "vkitti", "kitti"}))
+      ->capture_default_str();
   app.add_option("--input", o.input, "Image folder (sorted by name) or video file")->required();
   app.add_option("--weights", o.weights, "Scal3R-CUT3R (or CUT3R) checkpoint: .pth or .safetensors")->required();
   app.add_option("--loop-weights", o.loop_weights, "dino_salad.ckpt: enables loop closure");
@@ -51,6 +56,11 @@ int RunRun(int argc, char** argv) {
   app.add_option("--point-confidence", o.point_confidence, "Fused cloud: confidence threshold")->capture_default_str();
   app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
       ->capture_default_str();
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  // The preset first, then the flags given on the command line over it.
+  ApplyReconstructionPreset(preset, &o);
+  gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off" : "auto";
+  app.clear();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   o.pipeline.enable_pgo = !skip_pgo;
   o.relative_pose = !no_relative_pose;

@@ -98,6 +98,27 @@ TEST_F(RunCliTest, Video) {
   EXPECT_EQ(report["summary"]["frames"].get<int>(), 3);
 }
 
+TEST_F(RunCliTest, PresetsAndOverrides) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const auto frames = Frames("preset", 3);
+  const auto out = dir_ / "preset_out";
+  const testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", frames.string(), "--weights", weights_.string(), "--out", out.string(), "--preset", "kitti",
+       "--kf-window", "3", "--skip-pgo"},
+      dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json options = nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"];
+  EXPECT_EQ(options["kf_window"].get<int>(), 3);         // the flag wins
+  EXPECT_EQ(options["nkf_buffer_size"].get<int>(), 8);   // from the preset
+  EXPECT_EQ(options["max_ref_frames"].get<int>(), 12);
+  EXPECT_EQ(options["reset_interval"].get<int>(), 10);
+  EXPECT_EQ(options["num_init_frames"].get<int>(), 2);
+  EXPECT_FALSE(options["pgo"].get<bool>());
+  EXPECT_EQ(testing::RunScal3r({"run", "--input", frames.string(), "--weights", weights_.string(), "--preset", "nope"}, dir_)
+                .exit_code,
+            2);
+}
+
 TEST_F(RunCliTest, BadInputIsNamed) {
   SCAL3R_SKIP_IF_MISSING(weights_);
   const auto frames = Frames("ok", 2);

@@ -30,6 +30,38 @@ Rigid3d PoseFromCut3r(const torch::Tensor& camera_pose) {  // [7]: t, qw qx qy q
 
 }  // namespace
 
+void ApplyReconstructionPreset(const std::string& name, ReconstructionOptions* o) {
+  auto& b = o->pipeline.buffer;
+  if (name == "default" || name == "tum" || name == "scannet") {
+    b.kf_window = 4;
+    b.max_ref_frames = 4;
+    b.nkf_buffer_size = 0;
+    o->pipeline.keyframes.num_init_frames = 5;
+    o->pipeline.gate = OnlinePipelineOptions::Gate::kAuto;
+    o->reset_interval = 0;
+  } else if (name == "sintel") {
+    b.kf_window = 8;
+    b.max_ref_frames = 8;
+    b.nkf_buffer_size = 8;
+    o->pipeline.keyframes.num_init_frames = 5;
+    o->pipeline.gate = OnlinePipelineOptions::Gate::kAuto;
+    o->reset_interval = 0;
+  } else if (name == "vkitti" || name == "kitti") {
+    b.kf_window = 12;
+    b.max_ref_frames = 12;
+    b.nkf_buffer_size = name == "kitti" ? 8 : 12;
+    o->pipeline.keyframes.num_init_frames = name == "kitti" ? 2 : 5;
+    o->pipeline.gate = OnlinePipelineOptions::Gate::kOff;
+    o->reset_interval = 10;
+    if (name == "kitti") {
+      o->pipeline.loop.temporal_gap = 200;
+      o->pipeline.loop.similarity_threshold = 0.85;
+    }
+  } else {
+    SCAL3R_THROW() << "unknown preset '" << name << "' (default, tum, scannet, sintel, vkitti, kitti)";
+  }
+}
+
 bool ReconstructionOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(reset_interval, 0);
   SCAL3R_CHECK_OPTION_GE(point_subsample, 1);

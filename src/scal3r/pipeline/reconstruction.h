@@ -41,6 +41,12 @@ struct ReconstructionSummary {
   double seconds = 0.0;
 };
 
+// The reference's per-benchmark settings (scal3r-cut3r.md section 6.1): "default" (kf_window 4,
+// nkf 0, 5 init frames; keyframe gating on above 60 views), "tum", "scannet" (as default),
+// "sintel" (K = 8, nkf 8), "vkitti" (K = 12, nkf 12, no gate, reset every 10), "kitti"
+// (K = 12, nkf 8, no gate, reset every 10, 2 init frames, loop gap 200). Throws for other names.
+void ApplyReconstructionPreset(const std::string& name, ReconstructionOptions* options);
+
 // Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
 // differently sized frames), leaving what was written valid.
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
