@@ -98,6 +98,45 @@ TEST_F(RunCliTest, Video) {
   EXPECT_EQ(report["summary"]["frames"].get<int>(), 3);
 }
 
+TEST_F(RunCliTest, ExportFramesFeedsRun) {
+  const auto sequence = testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny") / "sequence.pth";
+  SCAL3R_SKIP_IF_MISSING(sequence);
+  const auto frames = dir_ / "exported";
+  testing::CliResult r = testing::RunScal3r({"export-frames", "--input", sequence.string(), "--out", frames.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  int count = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(frames)) {
+    const cv::Mat m = cv::imread(entry.path().string());
+    EXPECT_EQ(m.cols, 96);
+    EXPECT_EQ(m.rows, 64);
+    ++count;
+  }
+  EXPECT_EQ(count, 9);
+  EXPECT_EQ(testing::RunScal3r({"export-frames", "--input", sequence.string(), "--key", "nope", "--out", frames.string()}, dir_)
+                .exit_code,
+            2);
+}
+
+TEST_F(RunCliTest, TumStyleNamesGiveTimestamps) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const auto folder = dir_ / "tum_names";
+  std::filesystem::create_directories(folder);
+  const char* names[] = {"1311868164.363181", "1311868164.399026", "1311868164.430940"};
+  for (int i = 0; i < 3; ++i) cv::imwrite((folder / (std::string(names[i]) + ".png")).string(), Frame(i));
+  const auto out = dir_ / "tum_out";
+  const testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", folder.string(), "--weights", weights_.string(), "--out", out.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(out / "trajectory.tum");
+  for (const char* name : names) {
+    double t = 0.0;
+    std::string rest;
+    in >> t;
+    std::getline(in, rest);
+    EXPECT_EQ(t, std::stod(name));
+  }
+}
+
 TEST_F(RunCliTest, PresetsAndOverrides) {
   SCAL3R_SKIP_IF_MISSING(weights_);
   const auto frames = Frames("preset", 3);

@@ -22,6 +22,7 @@ const std::vector<Command>& Commands() {
       {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
+      {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
       {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop"},
   };
   return commands;

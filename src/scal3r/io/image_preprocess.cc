@@ -148,6 +148,19 @@ RgbImage ReadImageRgb(const std::filesystem::path& path) {
   return image;
 }
 
+void WriteImageRgb(const std::filesystem::path& path, const RgbImage& image) {
+  cv::Mat rgb(image.height, image.width, CV_8UC3, const_cast<uint8_t*>(image.pixels.data()));
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  bool ok = false;
+  try {
+    ok = cv::imwrite(path.string(), bgr);
+  } catch (const cv::Exception& e) {
+    SCAL3R_THROW() << "cannot write image " << path.string() << ": " << e.what();
+  }
+  SCAL3R_THROW_CHECK(ok) << "cannot write image " << path.string();
+}
+
 RgbImage ResizeLikePillow(const RgbImage& image, int width, int height, PilFilter filter) {
   SCAL3R_THROW_CHECK(width > 0 && height > 0 && image.width > 0 && image.height > 0)
       << "cannot resize a " << image.width << "x" << image.height << " image to " << width << "x" << height;

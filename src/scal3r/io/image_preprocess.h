@@ -21,6 +21,9 @@ struct RgbImage {
 // the file when it cannot be read or decoded.
 RgbImage ReadImageRgb(const std::filesystem::path& path);
 
+// Writes PNG (or any format OpenCV knows by the extension). Throws scal3r::Error naming the path.
+void WriteImageRgb(const std::filesystem::path& path, const RgbImage& image);
+
 enum class PilFilter { kBicubic, kLanczos };
 
 // Pillow's Image.resize(size, BICUBIC | LANCZOS): separable, horizontal pass first, filter support

@@ -1,6 +1,8 @@
 #include "scal3r/pipeline/reconstruction.h"
 
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <array>
 #include <fstream>
 
@@ -100,6 +102,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   ReconstructionSummary summary;
   std::vector<bool> is_overlap;        // per view
   std::vector<int64_t> frame_of_view;  // source index per view
+  std::vector<double> stamp_of_view;   // timestamp per view (file stem if numeric, else index)
+  bool stamps_from_names = true;
   std::vector<Rigid3d> absolute;       // CUT3R poses per view
   std::vector<KeyframePoints> clouds;
   nlohmann::ordered_json timings = nlohmann::ordered_json::array();
@@ -119,6 +123,18 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
     const torch::Tensor image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, first_height, first_width})
                                     .clone()
                                     .to(load.device);
+    // TUM-style file names ("1311868164.363181.png") carry the timestamp.
+    double stamp = static_cast<double>(frame->index);
+    {
+      const std::string stem = std::filesystem::path(frame->name).stem().string();
+      char* end = nullptr;
+      const double parsed = std::strtod(stem.c_str(), &end);
+      if (!stem.empty() && end != nullptr && *end == '\0' && std::isfinite(parsed)) {
+        stamp = parsed;
+      } else {
+        stamps_from_names = false;
+      }
+    }
     const bool reset = o.reset_interval > 0 && (summary.frames + 1) % o.reset_interval == 0;
     ++summary.frames;
     // A reset view is followed by an overlap view (the same image, reset off).
@@ -126,6 +142,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
       const ViewResult r = pipeline.ProcessView(image, reset && copy == 0, true);
       is_overlap.push_back(copy == 1);
       frame_of_view.push_back(frame->index);
+      stamp_of_view.push_back(stamp);
       absolute.push_back(PoseFromCut3r(r.frame.head.camera_pose[0]));
       summary.loops += static_cast<int64_t>(r.loops.size());
       if (r.keyframe.is_keyframe) {
@@ -149,7 +166,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
       if (!is_overlap.back()) {
         const Rigid3d& x = r.world_from_cam;
         const Eigen::Quaterniond& q = x.rotation().quaternion();
-        partial_trajectory << frame->index << " " << FormatDouble(x.translation().x()) << " "
+        partial_trajectory << FormatDouble(stamp) << " " << FormatDouble(x.translation().x()) << " "
                            << FormatDouble(x.translation().y()) << " " << FormatDouble(x.translation().z()) << " "
                            << FormatDouble(q.x()) << " " << FormatDouble(q.y()) << " " << FormatDouble(q.z()) << " "
                            << FormatDouble(q.w()) << "\n"
@@ -172,7 +189,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   Trajectory trajectory;
   for (size_t v = 0; v < poses.size(); ++v) {
     if (is_overlap[v]) continue;
-    trajectory.timestamps_s.push_back(static_cast<double>(frame_of_view[v]));
+    trajectory.timestamps_s.push_back(stamps_from_names ? stamp_of_view[v] : static_cast<double>(frame_of_view[v]));
     trajectory.world_from_cam.push_back(poses[v].ToMatrix());
   }
   WriteTumTrajectory(o.out / "trajectory.tum", trajectory);

@@ -1,3 +1,4 @@
+// Timestamps: the file stems when every one is a number (TUM-style names), else frame indices.
 // `scal3r run`: frames from a folder or video -> the reference's preprocessing -> the online
 // pipeline -> trajectory, keyframes, point cloud and a run report in an output folder. Files are
 // written as the run goes (trajectory.tum and keyframes.txt grow per view), so a crash leaves
