@@ -25,12 +25,6 @@ std::filesystem::path FixtureDir() {
   return testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny");
 }
 
-std::map<std::string, torch::Tensor> LoadTensors(const std::filesystem::path& path) {
-  std::map<std::string, torch::Tensor> out;
-  for (const CheckpointTensor& t : LoadCheckpoint(path).tensors) out[t.key] = TensorFromView(t.view);
-  return out;
-}
-
 // |a - b| <= atol + rtol |b| everywhere; reports the worst element.
 void ExpectClose(const torch::Tensor& actual, const torch::Tensor& expected, double atol,
                  double rtol, const std::string& what) {
@@ -49,8 +43,8 @@ TEST(Cut3rParity, ReplaysRecordedSequence) {
   SCAL3R_SKIP_IF_MISSING(dir / "model.pth");
   torch::set_num_threads(2);
   LoadedCut3r loaded = LoadCut3r(dir / "model.pth");
-  const auto seq = LoadTensors(dir / "sequence.pth");
-  const auto ref = LoadTensors(dir / "outputs.pth");
+  const auto seq = LoadTensorMap(dir / "sequence.pth");
+  const auto ref = LoadTensorMap(dir / "outputs.pth");
 
   constexpr double kOutAtol = 1e-4, kTokAtol = 2e-4, kRtol = 1e-4;
   Cut3rStreamOptions options;

@@ -22,12 +22,6 @@ namespace {
 
 std::filesystem::path FixtureDir() { return testing::DataDir("SCAL3R_SALAD_FIXTURE", "fixtures/salad_tiny"); }
 
-std::map<std::string, torch::Tensor> LoadTensors(const std::filesystem::path& path) {
-  std::map<std::string, torch::Tensor> out;
-  for (const CheckpointTensor& t : LoadCheckpoint(path).tensors) out[t.key] = TensorFromView(t.view);
-  return out;
-}
-
 void ExpectClose(const torch::Tensor& a, const torch::Tensor& b, double tol, const std::string& what) {
   ASSERT_TRUE(a.defined()) << what;
   ASSERT_EQ(a.sizes(), b.sizes()) << what;
@@ -43,8 +37,8 @@ TEST(SaladParity, DescriptorsAndIntermediatesMatch) {
   LoopDescriptorLoadOptions options;
   options.num_heads = config.at("backbone").at("num_heads").get<int64_t>();
   LoopDescriptorModel model = LoadLoopDescriptorModel(dir / "dino_salad.ckpt", dir / "backbone.pth", options);
-  const auto inputs = LoadTensors(dir / "inputs.pth");
-  const auto outputs = LoadTensors(dir / "outputs.pth");
+  const auto inputs = LoadTensorMap(dir / "inputs.pth");
+  const auto outputs = LoadTensorMap(dir / "outputs.pth");
   std::vector<torch::Tensor> images;
   for (int k = 0; inputs.count("images/" + std::to_string(k)); ++k) images.push_back(inputs.at("images/" + std::to_string(k)));
   ASSERT_GE(images.size(), 2u);

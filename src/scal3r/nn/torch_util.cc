@@ -2,6 +2,8 @@
 
 #include <cstring>
 
+#include "scal3r/io/checkpoint.h"
+
 namespace scal3r {
 namespace nn {
 
@@ -32,6 +34,12 @@ torch::Tensor TensorFromView(const TensorView& view) {
   const std::vector<uint8_t> bytes = view.ContiguousBytes();
   if (!bytes.empty()) std::memcpy(tensor.data_ptr(), bytes.data(), bytes.size());
   return tensor;
+}
+
+std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& path) {
+  std::map<std::string, torch::Tensor> out;
+  for (const CheckpointTensor& t : LoadCheckpoint(path).tensors) out[t.key] = TensorFromView(t.view);
+  return out;
 }
 
 }  // namespace nn

@@ -1,6 +1,10 @@
 // Conversions between io/ tensor views and torch::Tensor (libtorch is only used in nn/ and up).
 #pragma once
 
+#include <filesystem>
+#include <map>
+#include <string>
+
 #include <torch/torch.h>
 
 #include "scal3r/io/tensor_view.h"
@@ -14,6 +18,9 @@ torch::Dtype TorchDtype(DType dtype);
 // A CPU tensor with the view's dtype, shape and values. The bytes are copied (checkpoint views
 // may be unaligned and must outlive no file), laid out contiguously.
 torch::Tensor TensorFromView(const TensorView& view);
+
+// Every tensor of a checkpoint file (see io/checkpoint.h), by key, as CPU tensors.
+std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& path);
 
 }  // namespace nn
 }  // namespace scal3r

@@ -28,10 +28,8 @@ void RunAndCompare(const std::string& outputs_file, OnlinePipelineOptions::Gate 
   const nlohmann::json params = nlohmann::json::parse(in).at("params");
   torch::set_num_threads(2);
   nn::LoadedCut3r loaded = nn::LoadCut3r(dir / "model.pth");
-  std::map<std::string, torch::Tensor> seq;
-  for (const CheckpointTensor& t : LoadCheckpoint(dir / "sequence.pth").tensors) seq[t.key] = nn::TensorFromView(t.view);
-  std::map<std::string, torch::Tensor> ref;
-  for (const CheckpointTensor& t : LoadCheckpoint(dir / outputs_file).tensors) ref[t.key] = nn::TensorFromView(t.view);
+  const std::map<std::string, torch::Tensor> seq = nn::LoadTensorMap(dir / "sequence.pth");
+  const std::map<std::string, torch::Tensor> ref = nn::LoadTensorMap(dir / outputs_file);
 
   OnlinePipelineOptions options;
   options.buffer.kf_window = params.at("kf_window").get<int>();
