@@ -266,6 +266,7 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
   j["batch_converged"] = batch_summary.converged;
   j["finalize_converged"] = final_summary.converged;
   j["batch_from_insertion_values_cost"] = batch_chain_summary.final_cost;
+  j["batch_cost_is_from"] = gt.empty() ? "insertion values" : "ground-truth poses";
   j["global_solves_applied"] = online.num_global_solves_applied();
   j["loop_edges"] = num_loops;
   j["outlier_edges"] = num_outliers;
@@ -273,7 +274,7 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
     j["ate_online_m"] = Ate(arrivals, online_at_time, gt);
     j["ate_final_m"] = Ate(arrivals, online.estimates(), gt);
     j["ate_chain_m"] = Ate(arrivals, chain, gt);
-    j["ate_batch_m"] = Ate(arrivals, batch.nodes(), gt);
+    j["ate_batch_from_insertion_values_m"] = Ate(arrivals, batch.nodes(), gt);
     if (!smoother_samples.empty()) {
       std::vector<Arrival> sampled;
       std::map<node_t, Rigid3d> smoother, ours;
@@ -391,16 +392,18 @@ int BenchPgo(const BenchPgoOptions& o) {
               s["update_ms_max"].get<double>(), s["total_s"].get<double>(),
               s["stream_s"].get<double>(), s["finalize_s"].get<double>(),
               s["global_solves_applied"].get<int>());
-  std::printf("  final cost %.10g  batch optimum %.10g  (relative difference %.2e, batch solve %.2f s)\n",
+  std::printf("  final cost %.10g  batch optimum %.10g  (relative difference %.2e, batch solve %.2f s; "
+              "the batch starts from the ground truth when one is given)\n",
               s["final_cost"].get<double>(), s["batch_cost"].get<double>(),
               std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) /
                   s["batch_cost"].get<double>(),
               s["batch_s"].get<double>());
   if (s.contains("ate_online_m")) {
-    std::printf("  ATE (SE3-aligned RMSE): chain %.3f m, online %.3f m (%.4f x chain), final %.3f m, batch %.3f m\n",
+    std::printf("  ATE (SE3-aligned RMSE): chain %.3f m, online %.3f m (%.4f x chain), final %.3f m, "
+                "batch from the insertion values %.3f m\n",
                 s["ate_chain_m"].get<double>(), s["ate_online_m"].get<double>(),
                 s["ate_online_m"].get<double>() / s["ate_chain_m"].get<double>(),
-                s["ate_final_m"].get<double>(), s["ate_batch_m"].get<double>());
+                s["ate_final_m"].get<double>(), s["ate_batch_from_insertion_values_m"].get<double>());
     if (s.contains("ate_smoother_at_samples_m")) {
       std::printf("  at %d sampled frames: online %.3f m, full smoother %.3f m\n",
                   s["smoother_samples"].get<int>(), s["ate_online_at_samples_m"].get<double>(),
