@@ -176,6 +176,7 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--smoother-every", pgo_options.smoother_every,
                   "Compare with a full smoother (batch solve) every N frames (0: off)");
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
+  pgo->add_flag("--skip-stream", pgo_options.skip_stream, "Only the g2o graphs (ours vs Ceres)");
   BenchLoopOptions loop_options;
   loop_options.threads = forward_options.threads;
   CLI::App* loop = app.add_subcommand(

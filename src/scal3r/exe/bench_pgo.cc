@@ -358,21 +358,23 @@ std::pair<double, double> SolveWithCeres(const G2oGraph& g2o) {
 int BenchPgo(const BenchPgoOptions& o) {
   SCAL3R_THROW_CHECK(o.k >= 1 && o.outlier_rate >= 0.0 && o.outlier_rate < 1.0)
       << "--k must be >= 1 and --outlier-rate in [0, 1)";
+  nlohmann::ordered_json json;
   std::vector<Rigid3d> gt;
-  if (!o.gt.empty() && (o.stream.empty() || std::filesystem::exists(o.gt))) {
+  if (!o.skip_stream && !o.gt.empty() && (o.stream.empty() || std::filesystem::exists(o.gt))) {
     for (const Eigen::Matrix4d& m : ReadKittiTrajectory(o.gt).world_from_cam) gt.push_back(Rigid3d::FromMatrix(m));
   }
   std::vector<Arrival> arrivals;
   int loops = 0, outliers = 0;
-  if (!o.stream.empty()) {
+  if (o.skip_stream) {
+    // only the graphs below
+  } else if (!o.stream.empty()) {
     arrivals = ArrivalsFromG2o(ReadG2o(o.stream), gt.size());
   } else {
     SCAL3R_THROW_CHECK(!gt.empty()) << "no ground truth trajectory for the stream (--gt)";
     arrivals = GenerateStream(gt, o, &loops, &outliers);
   }
-  nlohmann::ordered_json json;
-  json["stream"] = RunStream(arrivals, gt, o, loops, outliers);
-  if (!o.write_g2o.empty() && o.stream.empty()) {
+  if (!o.skip_stream) json["stream"] = RunStream(arrivals, gt, o, loops, outliers);
+  if (!o.skip_stream && !o.write_g2o.empty() && o.stream.empty()) {
     std::map<node_t, Rigid3d> initial;
     // Chained initial values from the measurements alone (what a replay starts from).
     Rigid3d x = gt[0];
@@ -382,6 +384,7 @@ int BenchPgo(const BenchPgoOptions& o) {
     }
     WriteG2o(o.write_g2o, ToG2o(arrivals, initial));
   }
+  if (!o.skip_stream) {
   const auto& s = json["stream"];
   std::printf("scal3r bench pgo: %s\n", o.stream.empty() ? ("stream from " + o.gt).c_str() : o.stream.c_str());
   std::printf("  %d views, %d edges (%d loop, %d outliers), K = %d\n", s["frames"].get<int>(),
@@ -410,6 +413,7 @@ int BenchPgo(const BenchPgoOptions& o) {
                   s["ate_smoother_at_samples_m"].get<double>());
     }
   }
+  }
   if (!o.posegraphs.empty() && std::filesystem::exists(o.posegraphs)) {
     std::printf("  %-16s %16s %9s %16s %9s %8s\n", "graph", "ours_cost", "ours_s", "ceres_cost",
                 "ceres_s", "speedup");
@@ -421,7 +425,13 @@ int BenchPgo(const BenchPgoOptions& o) {
     for (const auto& file : files) {
       const G2oGraph g2o = ReadG2o(file);
       PoseGraph graph = PoseGraphFromG2o(g2o, G2oPoseGraphOptions());
-      const auto ours = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&graph, {LowestVertexId(g2o)});
+      // The stopping rules Ceres is given (function 1e-6, gradient 1e-10, parameter 1e-8).
+      PoseGraphOptimizerOptions same;
+      same.max_iterations = 200;
+      same.function_tolerance = 1e-6;
+      same.gradient_tolerance = 1e-10;
+      same.parameter_tolerance = 1e-8;
+      const auto ours = PoseGraphOptimizer(same).Optimize(&graph, {LowestVertexId(g2o)});
       const auto [ceres_cost, ceres_s] = SolveWithCeres(g2o);
       const std::string name = file.stem().string();
       std::printf("  %-16s %16.10g %9.3f %16.10g %9.3f %7.2fx\n", name.c_str(), ours.final_cost,

@@ -19,6 +19,7 @@ struct BenchPgoOptions {
   int loop_every = 10;    // at most one loop edge per this many frames
   uint32_t seed = 7;
   int smoother_every = 0;  // > 0: compare with a full smoother every this many frames
+  bool skip_stream = false;  // only the g2o graphs
   std::string json;
 };
 
