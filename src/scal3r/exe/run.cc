@@ -53,6 +53,7 @@ int RunRun(int argc, char** argv) {
   app.add_flag("--skip-pgo", skip_pgo, "Pure chaining of relative poses (no pose graph)");
   app.add_flag("--no-relative-pose", no_relative_pose, "CUT3R's own absolute poses (global-anchor baseline)");
   app.add_flag("--kitti", o.kitti_trajectory, "Also write trajectory.kitti");
+  app.add_flag("--save-maps", o.save_maps, "Write per-frame depth and confidence maps (maps/*.npy)");
   app.add_option("--point-confidence", o.point_confidence, "Fused cloud: confidence threshold")->capture_default_str();
   app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
       ->capture_default_str();

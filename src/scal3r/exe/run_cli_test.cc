@@ -91,11 +91,21 @@ TEST_F(RunCliTest, Video) {
   }
   const auto out = dir_ / "video_out";
   const testing::CliResult r = testing::RunScal3r(
-      {"run", "--input", video.string(), "--weights", weights_.string(), "--out", out.string(), "--frame-interval", "2"},
+      {"run", "--input", video.string(), "--weights", weights_.string(), "--out", out.string(), "--frame-interval", "2",
+       "--save-maps"},
       dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
   EXPECT_EQ(report["summary"]["frames"].get<int>(), 3);
+  // Per-frame maps: frames 0, 2, 4 of the video, H x W float32 .npy.
+  for (const char* name : {"frame_0", "frame_2", "frame_4"}) {
+    for (const char* kind : {"_depth.npy", "_conf.npy"}) {
+      const std::string bytes = ReadFileToString(out / "maps" / (std::string(name) + kind));
+      EXPECT_EQ(bytes.compare(0, 6, "\x93NUMPY"), 0) << name << kind;
+      EXPECT_NE(bytes.find("'shape': (" + std::to_string(report["summary"]["frame_hw"][0].get<int>()) + ", "),
+                std::string::npos);
+    }
+  }
 }
 
 TEST_F(RunCliTest, ExportFramesFeedsRun) {

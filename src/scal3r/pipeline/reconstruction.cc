@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/io/npy.h"
 #include "scal3r/io/ply_writer.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
@@ -163,6 +164,18 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
         clouds.push_back(std::move(kp));
         partial_keyframes << r.view << "\n" << std::flush;
       }
+      if (!is_overlap.back() && o.save_maps) {
+        // Depth (z of the self point map) and confidence, full resolution.
+        std::filesystem::create_directories(o.out / "maps");
+        const torch::Tensor depth = r.frame.head.pts3d_in_self_view[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor conf = r.frame.head.conf_self[0].to(torch::kFloat32).cpu().contiguous();
+        const std::string stem = std::filesystem::path(frame->name).stem().string();
+        const std::vector<int64_t> hw = {first_height, first_width};
+        WriteNpy(o.out / "maps" / (stem + "_depth.npy"), hw,
+                 std::vector<float>(depth.data_ptr<float>(), depth.data_ptr<float>() + depth.numel()));
+        WriteNpy(o.out / "maps" / (stem + "_conf.npy"), hw,
+                 std::vector<float>(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel()));
+      }
       if (!is_overlap.back()) {
         const Rigid3d& x = r.world_from_cam;
         const Eigen::Quaterniond& q = x.rotation().quaternion();
@@ -226,7 +239,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                        {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
                        {"num_init_frames", o.pipeline.keyframes.num_init_frames},
                        {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
-                       {"device", o.device}, {"model_string", model.model_string}};
+                       {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", model.model_string}};
   report["summary"] = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
                        {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds},
                        {"fps", static_cast<double>(summary.frames) / summary.seconds},

@@ -29,6 +29,7 @@ struct ReconstructionOptions {
   bool kitti_trajectory = false;  // also write trajectory.kitti
   double point_confidence = 1.2;  // fused cloud: self points with confidence above this
   int point_subsample = 2;        // ... every n-th pixel per axis of each keyframe
+  bool save_maps = false;         // maps/<frame>_depth.npy and _conf.npy (H x W float32) per frame
 
   bool Check() const;
 };

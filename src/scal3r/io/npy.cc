@@ -1,0 +1,146 @@
+#include "scal3r/io/npy.h"
+
+#include <cctype>
+#include <cstring>
+#include <string>
+
+#include "scal3r/io/tensor_view.h"
+#include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+namespace {
+
+// The value of `key` in the header dict text ("{'descr': '<f4', 'fortran_order': False, ...}").
+std::string HeaderField(const std::string& header, const std::string& key, const std::string& what) {
+  const size_t at = header.find("'" + key + "'");
+  SCAL3R_THROW_CHECK(at != std::string::npos) << what << ": .npy header has no '" << key << "'";
+  size_t begin = header.find(':', at);
+  SCAL3R_THROW_CHECK(begin != std::string::npos) << what << ": malformed .npy header";
+  ++begin;
+  while (begin < header.size() && header[begin] == ' ') ++begin;
+  size_t end = begin;
+  if (header[begin] == '(') {
+    end = header.find(')', begin);
+    SCAL3R_THROW_CHECK(end != std::string::npos) << what << ": malformed .npy shape";
+    return header.substr(begin + 1, end - begin - 1);
+  }
+  if (header[begin] == '\'') {
+    end = header.find('\'', begin + 1);
+    SCAL3R_THROW_CHECK(end != std::string::npos) << what << ": malformed .npy header";
+    return header.substr(begin + 1, end - begin - 1);
+  }
+  while (end < header.size() && header[end] != ',' && header[end] != '}') ++end;
+  return header.substr(begin, end - begin);
+}
+
+}  // namespace
+
+NpyArray ReadNpy(const std::filesystem::path& path) {
+  const std::string what = path.string();
+  const std::string bytes = ReadFileToString(path);
+  SCAL3R_THROW_CHECK(bytes.size() >= 10 && bytes.compare(0, 6, "\x93NUMPY") == 0) << what << ": not a .npy file";
+  const int major = static_cast<uint8_t>(bytes[6]);
+  size_t header_len, offset;
+  if (major == 1) {
+    header_len = static_cast<uint8_t>(bytes[8]) | (static_cast<size_t>(static_cast<uint8_t>(bytes[9])) << 8);
+    offset = 10;
+  } else {
+    SCAL3R_THROW_CHECK((major == 2 || major == 3) && bytes.size() >= 12) << what << ": unsupported .npy version " << major;
+    header_len = 0;
+    for (int k = 3; k >= 0; --k) header_len = (header_len << 8) | static_cast<uint8_t>(bytes[8 + k]);
+    offset = 12;
+  }
+  SCAL3R_THROW_CHECK(offset + header_len <= bytes.size()) << what << ": .npy header runs past the file";
+  const std::string header = bytes.substr(offset, header_len);
+  const std::string descr = HeaderField(header, "descr", what);
+  const bool fortran = HeaderField(header, "fortran_order", what).find("True") != std::string::npos;
+  NpyArray array;
+  int64_t count = 1;
+  const std::string shape = HeaderField(header, "shape", what);
+  size_t pos = 0;
+  while (pos < shape.size()) {
+    while (pos < shape.size() && (shape[pos] == ' ' || shape[pos] == ',')) ++pos;
+    if (pos >= shape.size()) break;
+    size_t end = pos;
+    while (end < shape.size() && std::isdigit(static_cast<unsigned char>(shape[end]))) ++end;
+    SCAL3R_THROW_CHECK(end > pos) << what << ": malformed .npy shape (" << shape << ")";
+    array.shape.push_back(std::stoll(shape.substr(pos, end - pos)));
+    SCAL3R_THROW_CHECK(array.shape.back() >= 0 && array.shape.back() < (int64_t{1} << 40)) << what << ": bad .npy shape";
+    count *= array.shape.back();
+    pos = end;
+  }
+  size_t element = 0;
+  if (descr == "<f4") element = 4;
+  else if (descr == "<f2") element = 2;
+  else if (descr == "<f8") element = 8;
+  else if (descr == "|u1" || descr == "<u1") element = 1;
+  SCAL3R_THROW_CHECK(element > 0) << what << ": unsupported .npy dtype '" << descr << "'";
+  const size_t data = offset + header_len;
+  SCAL3R_THROW_CHECK(bytes.size() - data >= static_cast<size_t>(count) * element)
+      << what << ": .npy data shorter than its shape needs";
+  std::vector<float> values(static_cast<size_t>(count));
+  const uint8_t* p = reinterpret_cast<const uint8_t*>(bytes.data() + data);
+  for (int64_t i = 0; i < count; ++i) {
+    const uint8_t* e = p + static_cast<size_t>(i) * element;
+    if (element == 4) {
+      std::memcpy(&values[static_cast<size_t>(i)], e, 4);
+    } else if (element == 2) {
+      uint16_t h;
+      std::memcpy(&h, e, 2);
+      values[static_cast<size_t>(i)] = static_cast<float>(HalfToDouble(h));
+    } else if (element == 8) {
+      double d;
+      std::memcpy(&d, e, 8);
+      values[static_cast<size_t>(i)] = static_cast<float>(d);
+    } else {
+      values[static_cast<size_t>(i)] = static_cast<float>(*e);
+    }
+  }
+  if (fortran && array.shape.size() > 1) {
+    // Column-major -> row-major.
+    std::vector<float> c(values.size());
+    const size_t dims = array.shape.size();
+    std::vector<int64_t> index(dims, 0);
+    for (int64_t i = 0; i < count; ++i) {
+      int64_t f = 0, stride = 1;
+      for (size_t d = 0; d < dims; ++d) {
+        f += index[d] * stride;
+        stride *= array.shape[d];
+      }
+      c[static_cast<size_t>(i)] = values[static_cast<size_t>(f)];
+      for (size_t d = dims; d-- > 0;) {
+        if (++index[d] < array.shape[d]) break;
+        index[d] = 0;
+      }
+    }
+    values.swap(c);
+  }
+  array.values = std::move(values);
+  return array;
+}
+
+void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values) {
+  int64_t count = 1;
+  std::string dims;
+  for (size_t k = 0; k < shape.size(); ++k) {
+    count *= shape[k];
+    dims += (k > 0 ? ", " : "") + std::to_string(shape[k]);
+  }
+  if (shape.size() == 1) dims += ",";  // Python's one-tuple
+  SCAL3R_THROW_CHECK(count == static_cast<int64_t>(values.size()))
+      << path.string() << ": shape holds " << count << " values, got " << values.size();
+  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (" + dims + "), }";
+  while ((10 + header.size() + 1) % 64 != 0) header.push_back(' ');
+  header.push_back('\n');
+  std::string out = "\x93NUMPY";
+  out.push_back('\x01');
+  out.push_back('\x00');
+  out.push_back(static_cast<char>(header.size() & 0xff));
+  out.push_back(static_cast<char>(header.size() >> 8));
+  out += header;
+  out.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
+  WriteFileAtomically(path, out);
+}
+
+}  // namespace scal3r

@@ -1,0 +1,23 @@
+// NumPy .npy arrays (format 1.0/2.0/3.0): float32, float16 (read as float32), float64, uint8,
+// C or Fortran order. Used for TartanAir depth maps and the per-frame maps `scal3r run` writes.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+namespace scal3r {
+
+struct NpyArray {
+  std::vector<int64_t> shape;
+  std::vector<float> values;  // row-major (C order) after reading
+};
+
+// Reads `path`; Fortran-ordered arrays are transposed to row-major. Throws scal3r::Error naming
+// the file for a bad magic, header, dtype or size.
+NpyArray ReadNpy(const std::filesystem::path& path);
+
+// Writes a row-major float32 array (format 1.0, little endian), atomically.
+void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values);
+
+}  // namespace scal3r
