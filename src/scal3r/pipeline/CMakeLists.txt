@@ -15,3 +15,7 @@ scal3r_add_test(MODULE pipeline NAME loop_injection_test SRCS loop_injection_tes
 if(TARGET scal3r_pipeline_loop_injection_test)
   target_precompile_headers(scal3r_pipeline_loop_injection_test REUSE_FROM scal3r_nn)
 endif()
+scal3r_add_test(MODULE pipeline NAME online_pipeline_test SRCS online_pipeline_test.cc DEPS scal3r::pipeline)
+if(TARGET scal3r_pipeline_online_pipeline_test)
+  target_precompile_headers(scal3r_pipeline_online_pipeline_test REUSE_FROM scal3r_nn)
+endif()

@@ -55,6 +55,11 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   r.view = t;
   // 3. References (loop keyframes come from the archive through the token store).
   r.references = buffer_.Select(t);
+  if (!model_->config.relative_pose) {
+    // Plain CUT3R weights have no relative-pose queries: the frame runs without references.
+    r.references.model_order.clear();
+    r.references.loop_references.clear();
+  }
   std::vector<torch::Tensor> refs;
   for (const frame_t ref : r.references.model_order) refs.push_back(tokens_.at(ref));
   // 4. Backbone.

@@ -26,6 +26,7 @@ struct KeyframePoints {
 };
 
 Rigid3d PoseFromCut3r(const torch::Tensor& camera_pose) {  // [7]: t, qw qx qy qz
+  if (!camera_pose.defined()) return Rigid3d();
   const torch::Tensor p = camera_pose.to(torch::kFloat64).cpu();
   const Eigen::Quaterniond q(p[3].item<double>(), p[4].item<double>(), p[5].item<double>(), p[6].item<double>());
   return Rigid3d(q.normalized(), Eigen::Vector3d(p[0].item<double>(), p[1].item<double>(), p[2].item<double>()));
@@ -81,6 +82,14 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   nn::Cut3rLoadOptions load;
   load.device = torch::Device(o.device);
   nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
+  bool relative_pose = o.relative_pose;
+  if (!model.config.relative_pose && relative_pose) {
+    spdlog::warn("{}: a CUT3R checkpoint without relative-pose queries; using its absolute poses",
+                 o.weights.string());
+    relative_pose = false;
+  }
+  SCAL3R_THROW_CHECK(relative_pose || model.config.pose_head)
+      << o.weights.string() << ": the model has neither relative-pose queries nor a pose head";
   OnlinePipelineOptions pipeline_options = o.pipeline;
   nn::LoopDescriptorModel loop_model(nullptr);
   if (!o.loop_weights.empty()) {
@@ -198,7 +207,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
 
   // Final poses: the optimised graph, the chain (PGO off) or CUT3R's own poses.
   std::vector<Rigid3d> poses = pipeline.Finalize();
-  if (!o.relative_pose) poses = absolute;
+  if (!relative_pose) poses = absolute;
   Trajectory trajectory;
   for (size_t v = 0; v < poses.size(); ++v) {
     if (is_overlap[v]) continue;
@@ -232,7 +241,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                        {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
                        {"size", o.size}, {"frame_interval", o.frames.frame_interval},
                        {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
-                       {"relative_pose", o.relative_pose}, {"pgo", o.pipeline.enable_pgo},
+                       {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
                        {"loop_closure", pipeline_options.enable_loop_closure},
                        {"kf_window", o.pipeline.buffer.kf_window},
                        {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
