@@ -59,7 +59,9 @@ TEST(PreprocessParity, MatchesPillow) {
       double sum = 0.0;
       for (const float v : NormalizeToPlanes(out.image)) sum += v;
       const double expected_sum = e.at("normalized_sum").get<double>();
-      if (exact) EXPECT_NEAR(sum, expected_sum, 1e-6 * std::abs(expected_sum) + 1e-3);
+      if (exact) {
+        EXPECT_NEAR(sum, expected_sum, 1e-6 * std::abs(expected_sum) + 1e-3);
+      }
     }
   }
 }

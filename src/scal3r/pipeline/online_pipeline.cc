@@ -1,7 +1,6 @@
 #include "scal3r/pipeline/online_pipeline.h"
 
 #include <algorithm>
-#include <cstring>
 
 #include "scal3r/geometry/rotation.h"
 #include "scal3r/util/logging.h"
@@ -143,8 +142,10 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     const torch::Tensor conf_full = r.frame.head.conf_self[0].to(torch::kFloat32).contiguous().cpu();
     const torch::Tensor conf = conf_full.slice(0, 0, torch::indexing::None, s)
                                    .slice(1, 0, torch::indexing::None, s).reshape({-1}).contiguous();
-    std::vector<Eigen::Vector3f> points(static_cast<size_t>(pts.size(0)));
-    std::memcpy(points.data(), pts.data_ptr<float>(), points.size() * sizeof(Eigen::Vector3f));
+    std::vector<Eigen::Vector3f> points;
+    points.reserve(static_cast<size_t>(pts.size(0)));
+    const float* xyz = pts.data_ptr<float>();
+    for (int64_t k = 0; k < pts.size(0); ++k) points.emplace_back(xyz[3 * k], xyz[3 * k + 1], xyz[3 * k + 2]);
     std::vector<float> confidence(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
     std::vector<float> all(conf_full.data_ptr<float>(), conf_full.data_ptr<float>() + conf_full.numel());
     r.keyframe = selector_.Process(t, points, confidence, r.world_from_cam, LowerMedian(all),
