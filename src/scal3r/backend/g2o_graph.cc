@@ -6,19 +6,20 @@
 
 namespace scal3r {
 
+Matrix6d SwapTranslationRotationBlocks(const Matrix6d& information) {
+  Matrix6d P = Matrix6d::Zero();
+  P.block<3, 3>(0, 3).setIdentity();
+  P.block<3, 3>(3, 0).setIdentity();
+  return P * information * P.transpose();
+}
+
 PoseGraph PoseGraphFromG2o(const G2oGraph& g2o, const G2oPoseGraphOptions& options) {
   PoseGraph graph;
   for (const G2oVertex& v : g2o.vertices) graph.SetNode(v.id, v.world_from_node);
   std::vector<size_t> bad_lines;
   for (const G2oEdge& e : g2o.edges) {
     Matrix6d info = e.information;
-    if (options.residual == ResidualType::kLog) {
-      // (t, r) -> (r, t)
-      Matrix6d P = Matrix6d::Zero();
-      P.block<3, 3>(0, 3).setIdentity();
-      P.block<3, 3>(3, 0).setIdentity();
-      info = P * info * P.transpose();
-    }
+    if (options.residual == ResidualType::kLog) info = SwapTranslationRotationBlocks(info);
     const Eigen::LLT<Matrix6d> llt(info);
     if (llt.info() != Eigen::Success) {
       bad_lines.push_back(e.line);

@@ -16,6 +16,10 @@ struct G2oPoseGraphOptions {
   RobustKernel robust = RobustKernel::None();
 };
 
+// An information matrix with its 3x3 blocks swapped: g2o's (translation, rotation) order to gtsam's
+// (rotation, translation) and back (the permutation is its own inverse).
+Matrix6d SwapTranslationRotationBlocks(const Matrix6d& information);
+
 // Every vertex becomes a node with the file's pose, every edge a between factor. Throws
 // scal3r::Error listing the edges (file lines) whose information matrix is not positive definite.
 PoseGraph PoseGraphFromG2o(const G2oGraph& g2o, const G2oPoseGraphOptions& options);

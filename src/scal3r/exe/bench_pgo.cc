@@ -36,12 +36,6 @@ struct Arrival {
   std::vector<PoseGraphFactor> factors;
 };
 
-Matrix6d PermuteRotationFirstToTranslationFirst(const Matrix6d& m) {
-  Matrix6d P = Matrix6d::Zero();
-  P.block<3, 3>(0, 3).setIdentity();
-  P.block<3, 3>(3, 0).setIdentity();
-  return P * m * P.transpose();
-}
 
 std::vector<Arrival> GenerateStream(const std::vector<Rigid3d>& gt, const BenchPgoOptions& o,
                                     int* num_loops, int* num_outliers) {
@@ -141,7 +135,7 @@ G2oGraph ToG2o(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigi
       e.b = f.b;
       e.a_from_b = f.measured;
       e.information =
-          PermuteRotationFirstToTranslationFirst(f.sqrt_information.transpose() * f.sqrt_information);
+          SwapTranslationRotationBlocks(f.sqrt_information.transpose() * f.sqrt_information);
       g2o.edges.push_back(e);
     }
   }

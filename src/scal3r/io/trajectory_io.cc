@@ -202,6 +202,19 @@ std::string FormatDouble(double value) {
   return std::string(buffer, result.ptr);
 }
 
+std::string FormatTumLine(double timestamp_s, const Eigen::Matrix4d& pose) {
+  Eigen::Quaterniond q(Eigen::Matrix3d(pose.topLeftCorner<3, 3>()));
+  q.normalize();
+  const double values[8] = {timestamp_s, pose(0, 3), pose(1, 3), pose(2, 3), q.x(), q.y(), q.z(), q.w()};
+  std::string line;
+  for (int k = 0; k < 8; ++k) {
+    if (k > 0) line.push_back(' ');
+    AppendDouble(&line, values[k]);
+  }
+  line.push_back('\n');
+  return line;
+}
+
 std::string FormatTumTrajectory(const Trajectory& trajectory) {
   SCAL3R_THROW_CHECK(trajectory.timestamps_s.size() == trajectory.size())
       << "TUM output needs one timestamp per pose (got " << trajectory.timestamps_s.size()
@@ -209,16 +222,7 @@ std::string FormatTumTrajectory(const Trajectory& trajectory) {
   std::string out;
   out.reserve(trajectory.size() * 160);
   for (size_t i = 0; i < trajectory.size(); ++i) {
-    const Eigen::Matrix4d& pose = trajectory.world_from_cam[i];
-    Eigen::Quaterniond q(Eigen::Matrix3d(pose.topLeftCorner<3, 3>()));
-    q.normalize();
-    const double values[8] = {trajectory.timestamps_s[i], pose(0, 3), pose(1, 3), pose(2, 3),
-                              q.x(), q.y(), q.z(), q.w()};
-    for (int k = 0; k < 8; ++k) {
-      if (k > 0) out.push_back(' ');
-      AppendDouble(&out, values[k]);
-    }
-    out.push_back('\n');
+    out += FormatTumLine(trajectory.timestamps_s[i], trajectory.world_from_cam[i]);
   }
   return out;
 }

@@ -40,6 +40,10 @@ void WriteKittiTrajectory(const std::filesystem::path& path, const Trajectory& t
 std::string FormatTumTrajectory(const Trajectory& trajectory);
 std::string FormatKittiTrajectory(const Trajectory& trajectory);
 
+// One TUM line "t tx ty tz qx qy qz qw\n" for a world_from_cam pose (normalised quaternion of the
+// rotation block), as FormatTumTrajectory writes it.
+std::string FormatTumLine(double timestamp_s, const Eigen::Matrix4d& world_from_cam);
+
 // Shortest decimal text that parses back to exactly `value`.
 std::string FormatDouble(double value);
 

@@ -83,28 +83,19 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
       break;
     }
   }
-  const frame_t ref0 = chained ? r.references.model_order[*chained] : t - 1;
-  if (t == 0) {
-    r.chain_world_from_cam = Rigid3d();
-  } else if (chained) {
-    r.chain_world_from_cam = chain_.at(ref0) * cur_from_ref[*chained].Inverse();
-  } else {
-    r.chain_world_from_cam = chain_.count(t - 1) ? chain_.at(t - 1) : Rigid3d();
-  }
+  // The same rule for both histories: from the chained reference, else a copy of view t-1.
+  const auto chain_from = [&](const std::map<frame_t, Rigid3d>& history) {
+    if (t == 0) return Rigid3d();
+    if (chained) return history.at(r.references.model_order[*chained]) * cur_from_ref[*chained].Inverse();
+    return history.count(t - 1) ? history.at(t - 1) : Rigid3d();
+  };
+  r.chain_world_from_cam = chain_from(chain_);
   chain_[t] = r.chain_world_from_cam;
 
   // 6b. Online pose graph.
   timer.Restart();
   if (graph_) {
-    const std::map<frame_t, Rigid3d>& history = pgo_history_;
-    Rigid3d initial;
-    if (t == 0) {
-      initial = Rigid3d();
-    } else if (chained) {
-      initial = history.at(ref0) * cur_from_ref[*chained].Inverse();
-    } else {
-      initial = history.count(t - 1) ? history.at(t - 1) : Rigid3d();
-    }
+    const Rigid3d initial = chain_from(pgo_history_);
     std::vector<PoseGraphFactor> factors;
     if (t == 0) factors.push_back(AnchorPrior(0, Rigid3d()));
     for (size_t k = 0; k < cur_from_ref.size(); ++k) {

@@ -186,13 +186,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                  std::vector<float>(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel()));
       }
       if (!is_overlap.back()) {
-        const Rigid3d& x = r.world_from_cam;
-        const Eigen::Quaterniond& q = x.rotation().quaternion();
-        partial_trajectory << FormatDouble(stamp) << " " << FormatDouble(x.translation().x()) << " "
-                           << FormatDouble(x.translation().y()) << " " << FormatDouble(x.translation().z()) << " "
-                           << FormatDouble(q.x()) << " " << FormatDouble(q.y()) << " " << FormatDouble(q.z()) << " "
-                           << FormatDouble(q.w()) << "\n"
-                           << std::flush;
+        partial_trajectory << FormatTumLine(stamp, r.world_from_cam.ToMatrix()) << std::flush;
       }
       timings.push_back({{"view", r.view}, {"frame", frame->index}, {"forward_s", r.forward_s},
                          {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
