@@ -64,6 +64,10 @@ PoseGraphFactor WeakPrior(node_t id, const Rigid3d& world_from_cam) {
   return Prior(id, world_from_cam, 0.5, 2.0);
 }
 
+PoseGraphFactor PosePrior(node_t id, const Rigid3d& world_from_cam, double sigma_rot, double sigma_trans) {
+  return Prior(id, world_from_cam, sigma_rot, sigma_trans);
+}
+
 PoseGraphFactor AnchorPrior(node_t id, const Rigid3d& world_from_cam) {
   return Prior(id, world_from_cam, 1e-6, 1e-6);
 }

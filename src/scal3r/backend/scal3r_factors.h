@@ -37,6 +37,9 @@ std::optional<PoseGraphFactor> LoopFactor(node_t ref, node_t cur, const Rigid3d&
 // The weak prior for a node that got no other factor: sigmas [0.5 x3, 2.0 x3], no kernel.
 PoseGraphFactor WeakPrior(node_t id, const Rigid3d& world_from_cam);
 
+// A prior on a node's pose with the given sigmas (rotation rad, translation), no kernel.
+PoseGraphFactor PosePrior(node_t id, const Rigid3d& world_from_cam, double sigma_rot, double sigma_trans);
+
 // The anchor of the first node: sigma 1e-6 on all axes.
 PoseGraphFactor AnchorPrior(node_t id, const Rigid3d& world_from_cam);
 

@@ -147,13 +147,16 @@ int RunBench(int argc, char** argv) {
   forward_options.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   CLI::App* forward = app.add_subcommand(
       "forward", "Per-frame time of the CUT3R/Scal3R model (random weights) per configuration");
-  forward->add_option("--configs", forward_options.configs, "Comma-separated: tiny, 224-linear, 512-dpt")
+  forward->add_option("--backbone", forward_options.backbone, "cut3r or stream3r")
+      ->check(CLI::IsMember({"cut3r", "stream3r"}))->capture_default_str();
+  forward->add_option("--configs", forward_options.configs,
+                      "Comma-separated: cut3r tiny, 224-linear, 512-dpt; stream3r tiny, 518 (default: all)")
       ->capture_default_str();
   forward->add_option("--frames", forward_options.frames,
                       "Frames per config (default: tiny 20, 224-linear 2, 512-dpt 1; the first of "
                       "several is a warm-up)");
-  forward->add_option("--height", forward_options.height, "Frame height (multiple of 16)");
-  forward->add_option("--width", forward_options.width, "Frame width (multiple of 16)");
+  forward->add_option("--height", forward_options.height, "Frame height (multiple of the patch size: 16, STream3R 14)");
+  forward->add_option("--width", forward_options.width, "Frame width (multiple of the patch size)");
   forward->add_option("--threads", forward_options.threads, "Intra-op threads (default: all cores)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

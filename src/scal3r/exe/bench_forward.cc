@@ -13,6 +13,7 @@
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/nn/cut3r_model.h"
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/stream3r_stream.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
@@ -68,12 +69,130 @@ double SgemmGflops(const torch::Device& device) {
   return 2.0 * n * n * n * reps / timer.ElapsedSeconds() / 1e9;
 }
 
+std::vector<std::string> SplitList(const std::string& list) {
+  std::vector<std::string> out;
+  std::stringstream ss(list);
+  std::string item;
+  while (std::getline(ss, item, ',')) out.push_back(item);
+  return out;
+}
+
+// STream3R / Scal3R-STream3R: "tiny" (the parity fixture's configuration at 56x84) and "518"
+// (the released model, 1.22 B parameters, at 518x392), with up to 4 references per frame.
+int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device& device, double gflops) {
+  std::printf("%-6s %9s %8s %7s %9s %9s %9s %9s %9s %9s %9s %9s\n", "config", "frame", "params", "build_s",
+              "aggr_ms", "camera_ms", "dpt_ms", "total_ms", "frames/s", "GFLOP/s*s", "cache_MiB", "peak_MiB");
+  nlohmann::ordered_json json;
+  json["backbone"] = "stream3r";
+  json["device"] = options.device;
+  json["threads"] = options.threads;
+  json["sgemm_gflops"] = gflops;
+  for (const std::string& name : SplitList(options.configs.empty() ? "tiny,518" : options.configs)) {
+    nn::Stream3rConfig c;  // full size
+    int64_t height = 392, width = 518;
+    int frames = 2;
+    if (name == "tiny") {
+      c.embed_dim = 48;
+      c.dino_depth = 2;
+      c.dino_heads = 4;
+      c.dino_mlp_hidden = 192;
+      c.depth = 5;
+      c.num_heads = 4;
+      c.mlp_hidden = 192;
+      c.cam_trunk_depth = 2;
+      c.cam_heads = 4;
+      c.cam_mlp_hidden = 384;
+      c.pose_branch_hidden = 48;
+      c.dpt_layers = {1, 2, 3, 4};
+      c.dpt_features = 16;
+      c.dpt_out_channels = {16, 32, 64, 64};
+      c.prev_pose_proj_hidden = 192;
+      c.rel_pose_decoder_hidden = 384;
+      height = 56;
+      width = 84;
+      frames = 20;
+    } else {
+      SCAL3R_THROW_CHECK(name == "518") << "unknown STream3R benchmark config '" << name << "' (expected tiny, 518)";
+    }
+    c.rel_pose = true;
+    if (options.frames > 0) frames = options.frames;
+    if (options.height > 0) height = options.height;
+    if (options.width > 0) width = options.width;
+    torch::manual_seed(0);
+    Timer build_timer;
+    nn::Stream3rModel model(c);
+    model->eval();
+    model->to(device);
+    const double build_s = build_timer.ElapsedSeconds();
+    int64_t params = 0;
+    for (const auto& p : model->parameters()) params += p.numel();
+    nn::Stream3rStream stream(model);
+    const torch::Tensor image = torch::rand({1, 3, height, width}, torch::TensorOptions().device(device));
+    std::vector<torch::Tensor> tokens;
+    nn::Stream3rTimings sum;
+    double total_s = 0.0;
+    int timed = 0;
+    for (int f = 0; f < frames; ++f) {
+      std::vector<torch::Tensor> refs;
+      for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
+      nn::Stream3rTimings t;
+      Timer frame_timer;
+      const nn::Stream3rFrameOutput out = stream.Step(image, refs, &t);
+      (void)out.depth.sum().item<float>();  // wait for the device
+      stream.Commit();
+      tokens.push_back(out.camera_token);
+      const double frame_s = frame_timer.ElapsedSeconds();
+      if (frames == 1 || f > 0) {
+        sum.aggregator_s += t.aggregator_s;
+        sum.camera_head_s += t.camera_head_s;
+        sum.dpt_s += t.dpt_s;
+        total_s += frame_s;
+        ++timed;
+      }
+    }
+    const double n = static_cast<double>(timed);
+    const double per_frame_s = total_s / n;
+    const double peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
+    const double cache_mib = static_cast<double>(stream.cache().Bytes()) / (1024.0 * 1024.0);
+    char frame[32];
+    std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height), static_cast<long long>(width));
+    std::printf("%-6s %9s %7.1fM %7.1f %9.1f %9.1f %9.1f %9.1f %9.3f %9.1f %9.1f %9.0f\n", name.c_str(), frame,
+                static_cast<double>(params) / 1e6, build_s, 1e3 * sum.aggregator_s / n, 1e3 * sum.camera_head_s / n,
+                1e3 * sum.dpt_s / n, 1e3 * per_frame_s, 1.0 / per_frame_s, gflops * per_frame_s, cache_mib, peak_mib);
+    nlohmann::ordered_json entry;
+    entry["frame_hw"] = {height, width};
+    entry["params"] = params;
+    entry["frames"] = frames;
+    entry["frames_timed"] = timed;
+    entry["build_s"] = build_s;
+    entry["aggregator_ms"] = 1e3 * sum.aggregator_s / n;
+    entry["camera_head_ms"] = 1e3 * sum.camera_head_s / n;
+    entry["dpt_ms"] = 1e3 * sum.dpt_s / n;
+    entry["frame_ms"] = 1e3 * per_frame_s;
+    entry["frames_per_s"] = 1.0 / per_frame_s;
+    entry["frame_cost_in_sgemm_gflop"] = gflops * per_frame_s;
+    entry["kv_cache_mib_after_last_frame"] = cache_mib;
+    entry["peak_rss_mib"] = peak_mib;
+    json["configs"][name] = entry;
+  }
+  std::printf("(frames after the first are timed; the KV cache grows by one frame per frame in causal mode; "
+              "GFLOP/s*s: one frame's time as sgemm work)\n");
+  if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
+  return 0;
+}
+
 }  // namespace
 
 int BenchForward(const BenchForwardOptions& options) {
   const torch::Device device(options.device);
   torch::set_num_threads(options.threads);
   const double gflops = SgemmGflops(device);
+  if (options.backbone == "stream3r") {
+    std::printf("scal3r bench forward --backbone stream3r: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
+                options.device.c_str(), options.threads, gflops);
+    return BenchForwardStream3r(options, device, gflops);
+  }
+  SCAL3R_THROW_CHECK(options.backbone == "cut3r") << "unknown backbone '" << options.backbone << "'";
   std::printf("scal3r bench forward: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
               options.device.c_str(), options.threads, gflops);
   std::printf("%-11s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params",
@@ -83,12 +202,7 @@ int BenchForward(const BenchForwardOptions& options) {
   json["device"] = options.device;
   json["threads"] = options.threads;
   json["sgemm_gflops"] = gflops;
-  std::vector<std::string> wanted;
-  {
-    std::stringstream ss(options.configs);
-    std::string item;
-    while (std::getline(ss, item, ',')) wanted.push_back(item);
-  }
+  const std::vector<std::string> wanted = SplitList(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs);
   for (const std::string& name : wanted) {
     const BenchConfig* config = nullptr;
     for (const BenchConfig& c : Configs()) {

@@ -6,8 +6,10 @@
 namespace scal3r {
 
 struct BenchForwardOptions {
-  std::string configs = "tiny,224-linear,512-dpt";  // comma-separated
-  int frames = 0;      // 0: per-config default (tiny 20, 224-linear 2, 512-dpt 1)
+  std::string backbone = "cut3r";  // or "stream3r"
+  // Comma-separated; empty: cut3r "tiny,224-linear,512-dpt", stream3r "tiny,518".
+  std::string configs;
+  int frames = 0;      // 0: per-config default (tiny 20, 224-linear 2, 512-dpt 1; stream3r tiny 20, 518 2)
   int64_t height = 0;  // 0: per-config default
   int64_t width = 0;
   int threads = 1;

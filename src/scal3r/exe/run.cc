@@ -26,13 +26,22 @@ int RunRun(int argc, char** argv) {
       ->check(CLI::IsMember({"default", "tum", "scannet", "sintel", "vkitti", "kitti"}))
       ->capture_default_str();
   app.add_option("--input", o.input, "Image folder (sorted by name) or video file")->required();
-  app.add_option("--weights", o.weights, "Scal3R-CUT3R (or CUT3R) checkpoint: .pth or .safetensors")->required();
+  app.add_option("--weights", o.weights, "Scal3R-CUT3R / Scal3R-STream3R (or plain CUT3R / STream3R) checkpoint: "
+                 ".pth, .pt or .safetensors")->required();
+  app.add_option("--backbone", o.backbone, "cut3r, stream3r, or auto (from the checkpoint's keys)")
+      ->check(CLI::IsMember({"auto", "cut3r", "stream3r"}))->capture_default_str();
+  app.add_option("--model-config", o.model_config, "STream3R: config.json with what the weights' shapes cannot tell "
+                 "(default: config.json next to the weights, else the full-size model)");
+  app.add_flag("--crop", o.crop, "STream3R: centre-crop frames to multiples of 14 instead of resizing them");
+  app.add_option("--cache-window", o.cache_window, "STream3R: KV cache of the anchor + the last n frames (0: causal)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--loop-weights", o.loop_weights, "dino_salad.ckpt: enables loop closure");
   app.add_option("--loop-backbone", o.loop_backbone, "dinov2_vitb14_pretrain.pth, if dino_salad.ckpt lacks the backbone");
   app.add_option("--out", o.out, "Output folder")->capture_default_str();
   app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
-  app.add_option("--size", o.size, "Preprocessing: 512 (long side) or 224")->check(CLI::IsMember({512, 224}))->capture_default_str();
+  app.add_option("--size", o.size, "Preprocessing long side: CUT3R 512 (default) or 224; STream3R a multiple of 14 "
+                 "(default 518)")->check(CLI::NonNegativeNumber);
   app.add_option("--frame-interval", o.frames.frame_interval, "Use every n-th frame")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--max-frames", o.frames.max_frames, "Stop after n frames (0: all)")->check(CLI::NonNegativeNumber);
   app.add_option("--reset-interval", o.reset_interval, "Reset the backbone state every n frames (0: never)")
@@ -58,18 +67,21 @@ int RunRun(int argc, char** argv) {
   app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
       ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
-  // The preset first, then the flags given on the command line over it.
-  ApplyReconstructionPreset(preset, &o);
-  gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off" : "auto";
-  app.clear();
-  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
-  o.pipeline.enable_pgo = !skip_pgo;
-  o.relative_pose = !no_relative_pose;
-  o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
-                                 : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
-  torch::set_num_threads(threads);
   const bool tty = ::isatty(STDERR_FILENO) != 0;
   return RunGuarded([&] {
+    // The preset of the backbone first, then the flags given on the command line over it.
+    o.backbone = ResolveBackbone(o);
+    ApplyReconstructionPreset(preset, o.backbone, &o);
+    gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off"
+           : o.pipeline.gate == OnlinePipelineOptions::Gate::kOn ? "on" : "auto";
+    app.clear();
+    if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+    o.backbone = ResolveBackbone(o);
+    o.pipeline.enable_pgo = !skip_pgo;
+    o.relative_pose = !no_relative_pose;
+    o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
+                                   : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
+    torch::set_num_threads(threads);
     const ReconstructionSummary s = RunReconstruction(o, [&](int64_t done, int64_t total) {
       if (tty) {
         std::fprintf(stderr, "\r[scal3r run] frame %lld/%lld", static_cast<long long>(done), static_cast<long long>(total));

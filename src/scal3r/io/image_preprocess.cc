@@ -229,6 +229,35 @@ PreprocessedImage PreprocessLikeCut3r(const RgbImage& image, int size) {
   return out;
 }
 
+PreprocessedImage PreprocessLikeStream3r(const RgbImage& image, int size, bool crop) {
+  SCAL3R_THROW_CHECK(size >= 28 && size % 14 == 0) << "STream3R preprocessing size must be a multiple of 14 (got " << size << ")";
+  const int W1 = image.width, H1 = image.height;
+  const int S = std::max(W1, H1);
+  PreprocessedImage out;
+  out.filter = S > size ? PilFilter::kLanczos : PilFilter::kBicubic;
+  out.resized_width = RoundHalfEven(static_cast<double>(W1) * size / S);
+  out.resized_height = RoundHalfEven(static_cast<double>(H1) * size / S);
+  const RgbImage resized = ResizeLikePillow(image, out.resized_width, out.resized_height, out.filter);
+  const int W = resized.width, H = resized.height;
+  const int cx = W / 2, cy = H / 2;
+  const int halfw = ((2 * cx) / 14) * 7;
+  int halfh = ((2 * cy) / 14) * 7;
+  if (W == H) halfh = 3 * halfw / 4;
+  SCAL3R_THROW_CHECK(halfw > 0 && halfh > 0) << "image of " << W1 << "x" << H1 << " is too small to preprocess";
+  if (crop) {
+    out.crop_left = cx - halfw;
+    out.crop_top = cy - halfh;
+    out.crop_right = cx + halfw;
+    out.crop_bottom = cy + halfh;
+    out.image = Crop(resized, out.crop_left, out.crop_top, out.crop_right, out.crop_bottom);
+  } else {
+    out.crop_right = W;
+    out.crop_bottom = H;
+    out.image = ResizeLikePillow(resized, 2 * halfw, 2 * halfh, PilFilter::kLanczos);
+  }
+  return out;
+}
+
 std::vector<float> NormalizeToPlanes(const RgbImage& image) {
   const size_t n = static_cast<size_t>(image.width) * image.height;
   std::vector<float> planes(3 * n);

@@ -47,6 +47,12 @@ struct PreprocessedImage {
 // crop). Throws scal3r::Error for other sizes or images too small to crop.
 PreprocessedImage PreprocessLikeCut3r(const RgbImage& image, int size);
 
+// STream3R's eval loader (load_images_for_eval, stream3r.md 1.2) for a size that is a multiple of
+// 14 (518 in the reference): long side -> size (Lanczos when shrinking, bicubic when enlarging),
+// then to (2 hw, 2 hh) with hw = ((2 cx) // 14) * 7, hh likewise (3/4 of hw for square images):
+// a centre crop (crop = true) or a Lanczos resize (crop = false, the reference's default).
+PreprocessedImage PreprocessLikeStream3r(const RgbImage& image, int size, bool crop);
+
 // (x / 255 - 0.5) / 0.5 as a [3, H, W] float array (RGB planes).
 std::vector<float> NormalizeToPlanes(const RgbImage& image);
 

@@ -1,7 +1,8 @@
 # libtorch lives here (and in pipeline/, train/, exe/) only.
 scal3r_add_library(NAME nn
   SRCS model_string.cc torch_util.cc layers.cc dpt_head.cc cut3r_model.cc cut3r_stream.cc
-       cut3r_loader.cc loop_descriptor.cc
+       cut3r_loader.cc loop_descriptor.cc state_dict.cc stream3r_model.cc
+       stream3r_loader.cc stream3r_stream.cc backbone.cc
   PUBLIC_DEPS scal3r::io ${TORCH_LIBRARIES})
 target_precompile_headers(scal3r_nn PRIVATE <torch/torch.h>)
 
@@ -16,7 +17,9 @@ scal3r_add_test(MODULE nn NAME cut3r_manifest_test SRCS cut3r_manifest_test.cc
 # Loop-closure descriptor parity (../shared/fixtures/salad_tiny or $SCAL3R_SALAD_FIXTURE).
 scal3r_add_test(MODULE nn NAME salad_parity_test SRCS salad_parity_test.cc
   DEPS scal3r::nn nlohmann_json::nlohmann_json)
-foreach(t model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test
+# Parity with the reference on ../shared/fixtures/stream3r_tiny (or $SCAL3R_STREAM3R_FIXTURE).
+scal3r_add_test(MODULE nn NAME stream3r_parity_test SRCS stream3r_parity_test.cc DEPS scal3r::nn)
+foreach(t stream3r_parity_test model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test
           salad_parity_test)
   if(TARGET scal3r_nn_${t})
     target_precompile_headers(scal3r_nn_${t} REUSE_FROM scal3r_nn)

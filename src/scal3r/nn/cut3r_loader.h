@@ -12,6 +12,7 @@
 
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/nn/cut3r_model.h"
+#include "scal3r/nn/state_dict.h"
 
 namespace scal3r {
 namespace nn {
@@ -31,20 +32,6 @@ struct LoadedCut3r {
   std::string model_string;
   std::vector<std::string> copied_keys;   // parameters filled by a load rule (dec_blocks_state)
 };
-
-// The state dict of a checkpoint: tensors under "model/" (torch.save of {'model': ...}) or
-// "state_dict/" (Lightning) or at the top level, with a "module." prefix removed when every key
-// has it. Keys map to views into the file.
-std::map<std::string, TensorView> StateDictOf(const Checkpoint& checkpoint);
-
-// Copies `tensors` into `module`'s parameters. Throws scal3r::Error naming the key for a missing
-// parameter, a shape mismatch (both shapes) or an unexpected file tensor. A parameter registered
-// under several names (aliases) needs only one of them in the file. `ignore` lists file keys
-// that may stay unused; `fallback` maps a missing parameter name to a file key to copy from.
-void LoadStateDictStrict(torch::nn::Module& module, const std::map<std::string, TensorView>& tensors,
-                         const std::vector<std::string>& ignore,
-                         const std::map<std::string, std::string>& fallback,
-                         std::vector<std::string>* copied = nullptr);
 
 LoadedCut3r LoadCut3r(const std::filesystem::path& path,
                       const Cut3rLoadOptions& options = Cut3rLoadOptions());

@@ -192,5 +192,24 @@ torch::Tensor PatchEmbedImpl::forward(const torch::Tensor& image) {
   return proj(image).flatten(2).transpose(1, 2);
 }
 
+torch::Tensor PoseFromRaw9(const torch::Tensor& raw9) {
+  const torch::Tensor t = raw9.narrow(-1, 0, 3);
+  const torch::Tensor a = raw9.narrow(-1, 3, 3);
+  const torch::Tensor b = raw9.narrow(-1, 6, 3);
+  const torch::Tensor x = a / a.norm(2, -1, true).clamp_min(1e-12);
+  torch::Tensor z = torch::cross(x, b, -1);
+  z = z / z.norm(2, -1, true).clamp_min(1e-12);
+  const torch::Tensor y = torch::cross(z, x, -1);
+  const torch::Tensor R = torch::stack({x, y, z}, -2);  // rows x, y, z
+  std::vector<int64_t> shape(raw9.sizes().begin(), raw9.sizes().end() - 1);
+  shape.push_back(4);
+  shape.push_back(4);
+  torch::Tensor T = torch::zeros(shape, raw9.options());
+  T.narrow(-2, 0, 3).narrow(-1, 0, 3).copy_(R);
+  T.narrow(-2, 0, 3).select(-1, 3).copy_(t);
+  T.select(-2, 3).select(-1, 3).fill_(1.0);
+  return T;
+}
+
 }  // namespace nn
 }  // namespace scal3r

@@ -121,6 +121,10 @@ class PatchEmbedImpl : public torch::nn::Module {
 };
 TORCH_MODULE(PatchEmbed);
 
+// Relative poses [..., 4, 4] from raw head outputs [..., 9]: t = [0:3]; rotation rows x, y, z by
+// Gram-Schmidt of a = [3:6], b = [6:9]: x = a/|a|, z = (x cross b)/|x cross b|, y = z cross x.
+torch::Tensor PoseFromRaw9(const torch::Tensor& raw9);
+
 // LayerNorm options used everywhere: eps 1e-6, affine.
 torch::nn::LayerNorm MakeLayerNorm(int64_t dim);
 

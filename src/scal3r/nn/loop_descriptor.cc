@@ -60,6 +60,9 @@ Dinov2Impl::Dinov2Impl(const Dinov2Options& o) : options(o) {
   cls_token = register_parameter("cls_token", torch::zeros({1, 1, D}));
   pos_embed = register_parameter("pos_embed", torch::zeros({1, 1 + o.pos_grid * o.pos_grid, D}));
   mask_token = register_parameter("mask_token", torch::zeros({1, D}));
+  if (o.num_register_tokens > 0) {
+    register_tokens = register_parameter("register_tokens", torch::zeros({1, o.num_register_tokens, D}));
+  }
   patch_embed = register_module("patch_embed", PatchEmbed(3, D, o.patch_size));
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (int64_t k = 0; k < o.depth; ++k) blocks->push_back(Dinov2Block(D, o.num_heads, o.mlp_hidden));
@@ -78,12 +81,14 @@ torch::Tensor Dinov2Impl::PositionEmbedding(int64_t height, int64_t width) {
       pos_embed.narrow(1, 1, N).reshape({1, M, M, pos_embed.size(2)}).permute({0, 3, 1, 2}).to(torch::kFloat32);
   const double sy = (static_cast<double>(gh) + options.interpolate_offset) / static_cast<double>(M);
   const double sx = (static_cast<double>(gw) + options.interpolate_offset) / static_cast<double>(M);
-  torch::Tensor out = torch::nn::functional::interpolate(
-      grid, torch::nn::functional::InterpolateFuncOptions()
-                .scale_factor(std::vector<double>{sy, sx})
-                .mode(torch::kBicubic)
-                .align_corners(false)
-                .recompute_scale_factor(false));
+  auto interp = torch::nn::functional::InterpolateFuncOptions().mode(torch::kBicubic).align_corners(false);
+  if (options.interpolate_offset != 0.0) {
+    interp.scale_factor(std::vector<double>{sy, sx}).recompute_scale_factor(false);
+  } else {
+    interp.size(std::vector<int64_t>{gh, gw});
+  }
+  if (options.interpolate_antialias) interp.antialias(true);
+  torch::Tensor out = torch::nn::functional::interpolate(grid, interp);
   SCAL3R_THROW_CHECK(out.size(2) == gh && out.size(3) == gw)
       << "position embedding interpolation gave " << out.sizes() << " for a " << gh << "x" << gw << " grid";
   out = out.permute({0, 2, 3, 1}).reshape({1, gh * gw, pos_embed.size(2)}).to(pos_embed.dtype());
@@ -97,6 +102,10 @@ Dinov2Output Dinov2Impl::forward(const torch::Tensor& image, bool record) {
   torch::Tensor x = torch::cat({cls_token.expand({B, 1, cls_token.size(2)}), patches}, 1);
   const torch::Tensor pe = PositionEmbedding(image.size(2), image.size(3));
   x = x + pe;
+  if (register_tokens.defined()) {
+    x = torch::cat({x.narrow(1, 0, 1), register_tokens.expand({B, register_tokens.size(1), register_tokens.size(2)}),
+                    x.narrow(1, 1, x.size(1) - 1)}, 1);
+  }
   if (record) {
     out.patch_embed = patches;
     out.tokens_in = x;

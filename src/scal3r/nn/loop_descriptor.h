@@ -24,7 +24,9 @@ struct Dinov2Options {
   int64_t mlp_hidden = 3072;
   int64_t patch_size = 14;
   int64_t pos_grid = 37;  // the pretrained position grid is pos_grid x pos_grid
-  double interpolate_offset = 0.1;
+  double interpolate_offset = 0.1;  // 0: interpolate to the grid size exactly (explicit size)
+  bool interpolate_antialias = false;
+  int64_t num_register_tokens = 0;  // "register_tokens", inserted after the class token
 };
 
 class LayerScaleImpl : public torch::nn::Module {
@@ -47,7 +49,8 @@ class Dinov2BlockImpl : public torch::nn::Module {
 TORCH_MODULE(Dinov2Block);
 
 struct Dinov2Output {
-  torch::Tensor tokens_norm;  // [B, 1 + n, D] after the final LayerNorm (class token first)
+  // [B, 1 + R + n, D] after the final LayerNorm: class token, R register tokens, patches.
+  torch::Tensor tokens_norm;
   // Intermediates (record): patch embedding [B, n, D], block input [B, 1+n, D], the added
   // position embedding [1, 1+n, D], each block's output.
   torch::Tensor patch_embed, tokens_in, pos_embed;
@@ -61,11 +64,12 @@ class Dinov2Impl : public torch::nn::Module {
   Dinov2Output forward(const torch::Tensor& image, bool record = false);
   // dinov2's interpolate_pos_encoding: the stored table for a square input of the stored grid,
   // else bicubic (A = -0.75, align_corners false, no antialias) with scale factors
-  // ((gh + offset) / M, (gw + offset) / M), rows first. -> [1, 1 + gh*gw, D]
+  // ((gh + offset) / M, (gw + offset) / M), rows first; with offset 0 an explicit size (gh, gw)
+  // and optionally antialiased (STream3R's DINOv2). -> [1, 1 + gh*gw, D]
   torch::Tensor PositionEmbedding(int64_t height, int64_t width);
 
   Dinov2Options options;
-  torch::Tensor cls_token, pos_embed, mask_token;
+  torch::Tensor cls_token, pos_embed, mask_token, register_tokens;
   PatchEmbed patch_embed{nullptr};
   torch::nn::ModuleList blocks{nullptr};
   torch::nn::LayerNorm norm{nullptr};

@@ -1,6 +1,7 @@
 #include "scal3r/pipeline/online_pipeline.h"
 
 #include <algorithm>
+#include <limits>
 
 #include "scal3r/geometry/rotation.h"
 #include "scal3r/util/logging.h"
@@ -23,22 +24,29 @@ Rigid3d RigidFromTensor(const torch::Tensor& T) {  // [4, 4]
 bool OnlinePipelineOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(subsample, 1);
   SCAL3R_CHECK_OPTION_GE(descriptor_size, 14);
+  SCAL3R_CHECK_OPTION_GE(global_prior_sigma, 0.0);
   return buffer.Check() && keyframes.Check() && pgo.Check() && loop.Check();
 }
 
 OnlinePipeline::OnlinePipeline(nn::Cut3rModel model, const OnlinePipelineOptions& options,
                                int64_t expected_views, nn::LoopDescriptorModel loop_model)
+    : OnlinePipeline(std::make_shared<nn::Cut3rBackbone>(model), options, expected_views, std::move(loop_model)) {}
+
+OnlinePipeline::OnlinePipeline(std::shared_ptr<nn::Backbone> backbone, const OnlinePipelineOptions& options,
+                               int64_t expected_views, nn::LoopDescriptorModel loop_model)
     : options_(options),
-      model_(model),
-      stream_(model),
+      backbone_(std::move(backbone)),
       loop_model_(std::move(loop_model)),
       buffer_(options.buffer),
       selector_(options.keyframes) {
   SCAL3R_THROW_CHECK(options_.Check()) << "invalid OnlinePipelineOptions";
+  SCAL3R_THROW_CHECK(backbone_ != nullptr) << "OnlinePipeline needs a backbone";
+  SCAL3R_THROW_CHECK(!options_.global_pose_init || backbone_->has_absolute_pose())
+      << "global pose initialisation needs a backbone with its own poses";
   SCAL3R_THROW_CHECK(!options_.enable_loop_closure || !loop_model_.is_empty())
       << "loop closure needs the loop descriptor model (--loop-weights)";
   gate_ = options_.gate == OnlinePipelineOptions::Gate::kOn ||
-          (options_.gate == OnlinePipelineOptions::Gate::kAuto && model_->config.relative_pose &&
+          (options_.gate == OnlinePipelineOptions::Gate::kAuto && backbone_->has_relative_pose() &&
            expected_views > 60);
   if (options_.enable_loop_closure) {
     LoopDetectorOptions loop = options_.loop;
@@ -54,7 +62,7 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   r.view = t;
   // 3. References (loop keyframes come from the archive through the token store).
   r.references = buffer_.Select(t);
-  if (!model_->config.relative_pose) {
+  if (!backbone_->has_relative_pose()) {
     // Plain CUT3R weights have no relative-pose queries: the frame runs without references.
     r.references.model_order.clear();
     r.references.loop_references.clear();
@@ -63,7 +71,7 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   for (const frame_t ref : r.references.model_order) refs.push_back(tokens_.at(ref));
   // 4. Backbone.
   Timer timer;
-  r.frame = stream_.Step(image, refs, reset);
+  r.frame = backbone_->Step(image, refs, reset);
   r.forward_s = timer.ElapsedSeconds();
   // 5. The view joins the buffer.
   buffer_.Append(t);
@@ -95,18 +103,33 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   // 6b. Online pose graph.
   timer.Restart();
   if (graph_) {
-    const Rigid3d initial = chain_from(pgo_history_);
+    Rigid3d initial = chain_from(pgo_history_);
     std::vector<PoseGraphFactor> factors;
-    if (t == 0) factors.push_back(AnchorPrior(0, Rigid3d()));
+    if (options_.global_pose_init) {
+      initial = RigidFromTensor(r.frame.world_from_cam[0]);
+      if (t > 0 && options_.global_prior_sigma > 0.0) {
+        factors.push_back(PosePrior(t, initial, options_.global_prior_sigma, options_.global_prior_sigma));
+      }
+    }
+    if (t == 0) factors.push_back(AnchorPrior(0, initial));
     for (size_t k = 0; k < cur_from_ref.size(); ++k) {
       const frame_t ref = r.references.model_order[k];
       if (loops.count(ref) > 0) {
-        if (auto loop = LoopFactor(ref, t, cur_from_ref[k], 45.0, 20.0, options_.noise)) factors.push_back(*loop);
+        const double inf = std::numeric_limits<double>::infinity();
+        auto loop = options_.loop_gate ? LoopFactor(ref, t, cur_from_ref[k], 45.0, 20.0, options_.noise)
+                                       : LoopFactor(ref, t, cur_from_ref[k], inf, inf, options_.noise);
+        if (loop) {
+          if (!options_.loop_robust) loop->robust = RobustKernel::None();
+          factors.push_back(*loop);
+        }
       } else {
         factors.push_back(RelativePoseFactor(ref, t, cur_from_ref[k], 1.0, options_.noise));
       }
     }
-    if (t > 0 && cur_from_ref.empty()) factors.push_back(IdentityFactor(t - 1, t, options_.noise));
+    if (t > 0 && cur_from_ref.empty()) {
+      factors.push_back(IdentityFactor(t - 1, t, options_.noise));
+      if (!options_.loop_robust) factors.back().robust = RobustKernel::None();
+    }
     graph_->Update(t, initial, factors);
     // Read back the buffer of the previous pruning and the new view.
     std::vector<frame_t> read = last_pruned_;
@@ -126,11 +149,11 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   timer.Restart();
   {
     const int64_t s = options_.subsample;
-    const torch::Tensor pts = r.frame.head.pts3d_in_self_view[0]
+    const torch::Tensor pts = r.frame.keyframe_points[0]
                                   .slice(0, 0, torch::indexing::None, s)
                                   .slice(1, 0, torch::indexing::None, s)
                                   .reshape({-1, 3}).to(torch::kFloat32).contiguous().cpu();
-    const torch::Tensor conf_full = r.frame.head.conf_self[0].to(torch::kFloat32).contiguous().cpu();
+    const torch::Tensor conf_full = r.frame.keyframe_conf[0].to(torch::kFloat32).contiguous().cpu();
     const torch::Tensor conf = conf_full.slice(0, 0, torch::indexing::None, s)
                                    .slice(1, 0, torch::indexing::None, s).reshape({-1}).contiguous();
     std::vector<Eigen::Vector3f> points;
@@ -149,7 +172,7 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   timer.Restart();
   if (loop_detector_ && r.keyframe.is_keyframe) {
     c10::InferenceMode guard;
-    const torch::Tensor d = loop_model_(image, options_.descriptor_size).descriptor[0].to(torch::kFloat32).contiguous().cpu();
+    const torch::Tensor d = loop_model_(options_.loop_contrast_quirk ? (image + 1.0) * 0.5 : image, options_.descriptor_size).descriptor[0].to(torch::kFloat32).contiguous().cpu();
     const Eigen::VectorXf descriptor = Eigen::Map<const Eigen::VectorXf>(d.data_ptr<float>(), d.numel());
     r.loops = loop_detector_->ProcessKeyframe(t, descriptor, [&](frame_t past) { return buffer_.InArchive(past); });
     for (const LoopCandidate& c : r.loops) buffer_.AddLoopCandidate(c.past_frame);
@@ -161,12 +184,12 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   last_pruned_ = buffer_.indices();
   r.state_committed = update && (!gate_ || r.keyframe.is_keyframe);
   if (r.state_committed) {
-    stream_.Commit();
+    backbone_->Commit();
   } else {
-    stream_.Discard();
+    backbone_->Discard();
   }
   if (reset) {
-    stream_.Reset();
+    backbone_->Reset();
     buffer_.Reset();
   }
   return r;

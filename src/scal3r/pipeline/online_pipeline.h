@@ -19,8 +19,7 @@
 #include "scal3r/mapping/keyframe_selector.h"
 #include "scal3r/mapping/loop_detector.h"
 #include "scal3r/mapping/reference_buffer.h"
-#include "scal3r/nn/cut3r_model.h"
-#include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/backbone.h"
 #include "scal3r/nn/loop_descriptor.h"
 
 namespace scal3r {
@@ -38,6 +37,16 @@ struct OnlinePipelineOptions {
   bool enable_loop_closure = false;
   LoopDetectorOptions loop;
   int descriptor_size = 336;
+  // STream3R's variant (stream3r.md 3.6): loop and identity factors without the Huber kernel, loops without the
+  // rotation/translation gate; initial values from the backbone's own pose (segment world) and,
+  // with global_prior_sigma > 0, a prior with that sigma on every view after the first.
+  bool loop_robust = true;
+  bool loop_gate = true;
+  bool global_pose_init = false;
+  double global_prior_sigma = 0.0;
+  // STream3R's loop descriptor sees [0, 1] images through its [-1, 1] -> [0, 1] mapping, i.e.
+  // contrast-halved [0.5, 1] images (stream3r.md 3.7); true replicates that.
+  bool loop_contrast_quirk = false;
 
   bool Check() const;
 };
@@ -45,7 +54,7 @@ struct OnlinePipelineOptions {
 struct ViewResult {
   frame_t view = 0;
   ReferenceSelection references;
-  nn::Cut3rFrameOutput frame;   // backbone outputs
+  nn::BackboneFrame frame;       // backbone outputs
   Rigid3d chain_world_from_cam;  // pure chain
   Rigid3d world_from_cam;        // online estimate (PGO) or the chain without PGO
   KeyframeDecision keyframe;
@@ -57,6 +66,9 @@ struct ViewResult {
 class OnlinePipeline {
  public:
   // expected_views: the sequence length, for the automatic gate rule (0 if unknown: gate off).
+  OnlinePipeline(std::shared_ptr<nn::Backbone> backbone, const OnlinePipelineOptions& options,
+                 int64_t expected_views, nn::LoopDescriptorModel loop_model = nn::LoopDescriptorModel(nullptr));
+  // A CUT3R model with the default stream options.
   OnlinePipeline(nn::Cut3rModel model, const OnlinePipelineOptions& options, int64_t expected_views,
                  nn::LoopDescriptorModel loop_model = nn::LoopDescriptorModel(nullptr));
 
@@ -72,8 +84,7 @@ class OnlinePipeline {
 
  private:
   OnlinePipelineOptions options_;
-  nn::Cut3rModel model_;
-  nn::Cut3rStream stream_;
+  std::shared_ptr<nn::Backbone> backbone_;
   nn::LoopDescriptorModel loop_model_;
   ReferenceBuffer buffer_;
   KeyframeSelector selector_;

@@ -12,6 +12,7 @@
 #include "scal3r/io/ply_writer.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
+#include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
@@ -25,16 +26,93 @@ struct KeyframePoints {
   std::vector<std::array<uint8_t, 3>> colors;
 };
 
-Rigid3d PoseFromCut3r(const torch::Tensor& camera_pose) {  // [7]: t, qw qx qy qz
-  if (!camera_pose.defined()) return Rigid3d();
-  const torch::Tensor p = camera_pose.to(torch::kFloat64).cpu();
-  const Eigen::Quaterniond q(p[3].item<double>(), p[4].item<double>(), p[5].item<double>(), p[6].item<double>());
-  return Rigid3d(q.normalized(), Eigen::Vector3d(p[0].item<double>(), p[1].item<double>(), p[2].item<double>()));
+Rigid3d RigidFromMatrixTensor(const torch::Tensor& T) {  // [4, 4]
+  if (!T.defined()) return Rigid3d();
+  const torch::Tensor t = T.to(torch::kFloat64).contiguous().cpu();
+  Eigen::Matrix4d m;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) m(r, c) = t[r][c].item<double>();
+  }
+  Eigen::Matrix3d R = m.topLeftCorner<3, 3>();
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  R = svd.matrixU() * svd.matrixV().transpose();
+  m.topLeftCorner<3, 3>() = R;
+  return Rigid3d::FromMatrix(m);
 }
 
 }  // namespace
 
-void ApplyReconstructionPreset(const std::string& name, ReconstructionOptions* o) {
+std::string ResolveBackbone(const ReconstructionOptions& o) {
+  if (o.backbone == "cut3r" || o.backbone == "stream3r") return o.backbone;
+  SCAL3R_THROW_CHECK(o.backbone == "auto") << "unknown backbone '" << o.backbone << "' (auto, cut3r, stream3r)";
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  return nn::IsStream3rStateDict(nn::StateDictOf(LoadCheckpoint(o.weights))) ? "stream3r" : "cut3r";
+}
+
+namespace {
+
+void ApplyStream3rPreset(const std::string& name, ReconstructionOptions* o) {
+  auto& b = o->pipeline.buffer;
+  auto& p = o->pipeline;
+  // Common to every STream3R setting: its factor variant.
+  p.loop_robust = false;
+  p.loop_gate = false;
+  p.loop_contrast_quirk = true;
+  p.global_pose_init = false;
+  p.global_prior_sigma = 0.0;
+  p.gate = OnlinePipelineOptions::Gate::kOff;
+  p.noise.sigma_rot_base = 0.1;
+  p.noise.sigma_trans_base = 0.3;
+  o->reset_interval = 0;
+  o->cache_window = 0;
+  if (name == "default") {
+    b.kf_window = 5;
+    b.max_ref_frames = 4;
+    b.nkf_buffer_size = 0;
+    p.keyframes.num_init_frames = 1;
+    p.noise.sigma_rot_base = 0.5;
+    p.noise.sigma_trans_base = 0.5;
+  } else if (name == "tum" || name == "scannet") {
+    b.kf_window = b.max_ref_frames = 12;
+    b.nkf_buffer_size = 0;
+    p.keyframes.num_init_frames = 1;
+    p.gate = OnlinePipelineOptions::Gate::kOn;  // kf_only_cache
+    p.global_pose_init = true;
+    p.global_prior_sigma = 0.01;
+  } else if (name == "sintel") {
+    b.kf_window = b.max_ref_frames = 20;
+    b.nkf_buffer_size = 24;
+    p.keyframes.num_init_frames = 2;
+    o->cache_window = 20;
+  } else if (name == "vkitti") {
+    b.kf_window = b.max_ref_frames = 8;
+    b.nkf_buffer_size = 0;
+    p.keyframes.num_init_frames = 2;
+    o->cache_window = 8;
+    o->reset_interval = 20;
+  } else if (name == "kitti") {
+    b.kf_window = b.max_ref_frames = 12;
+    b.nkf_buffer_size = 8;
+    p.keyframes.num_init_frames = 2;
+    o->cache_window = 12;
+    o->reset_interval = 10;
+    p.loop.temporal_gap = 200;
+    p.loop.similarity_threshold = 0.85;
+    p.noise.sigma_rot_base = 0.5;
+    p.noise.sigma_trans_base = 0.5;
+  } else {
+    SCAL3R_THROW() << "unknown preset '" << name << "' (default, tum, scannet, sintel, vkitti, kitti)";
+  }
+}
+
+}  // namespace
+
+void ApplyReconstructionPreset(const std::string& name, const std::string& backbone, ReconstructionOptions* o) {
+  if (backbone == "stream3r") {
+    ApplyStream3rPreset(name, o);
+    return;
+  }
+  SCAL3R_THROW_CHECK(backbone == "cut3r") << "unknown backbone '" << backbone << "' (cut3r, stream3r)";
   auto& b = o->pipeline.buffer;
   if (name == "default" || name == "tum" || name == "scannet") {
     b.kf_window = 4;
@@ -69,39 +147,66 @@ void ApplyReconstructionPreset(const std::string& name, ReconstructionOptions* o
 bool ReconstructionOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(reset_interval, 0);
   SCAL3R_CHECK_OPTION_GE(point_subsample, 1);
+  SCAL3R_CHECK_OPTION_GE(size, 0);
+  SCAL3R_CHECK_OPTION_GE(cache_window, 0);
   return frames.Check() && pipeline.Check();
 }
 
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                                         const std::function<void(int64_t, int64_t)>& progress) {
   SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
-  SCAL3R_THROW_CHECK(o.size == 512 || o.size == 224) << "--size must be 512 or 224 (got " << o.size << ")";
   SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  const std::string backbone_name = ResolveBackbone(o);
+  const bool is_stream3r = backbone_name == "stream3r";
+  const int size = o.size > 0 ? o.size : (is_stream3r ? 518 : 512);
+  if (is_stream3r) {
+    SCAL3R_THROW_CHECK(size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << size << ")";
+  } else {
+    SCAL3R_THROW_CHECK(size == 512 || size == 224) << "--size must be 512 or 224 for CUT3R (got " << size << ")";
+  }
   const Timer total;
   auto source = FrameSource::Open(o.input, o.frames);
-  nn::Cut3rLoadOptions load;
-  load.device = torch::Device(o.device);
-  nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
+  const torch::Device device(o.device);
+  std::shared_ptr<nn::Backbone> backbone;
+  std::string model_string;
+  if (is_stream3r) {
+    nn::Stream3rLoadOptions load;
+    load.device = device;
+    load.config_json = o.model_config;
+    nn::LoadedStream3r model = nn::LoadStream3r(o.weights, load);
+    nn::Stream3rStreamOptions stream;
+    stream.window = o.cache_window;
+    backbone = std::make_shared<nn::Stream3rBackbone>(model.model, stream);
+    model_string = "STream3R(embed_dim=" + std::to_string(model.config.embed_dim) +
+                   ", depth=" + std::to_string(model.config.depth) +
+                   ", use_rel_pose_prompt=" + (model.config.rel_pose ? "True" : "False") + ")";
+  } else {
+    nn::Cut3rLoadOptions load;
+    load.device = device;
+    nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
+    backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
+    model_string = model.model_string;
+  }
   bool relative_pose = o.relative_pose;
-  if (!model.config.relative_pose && relative_pose) {
-    spdlog::warn("{}: a CUT3R checkpoint without relative-pose queries; using its absolute poses",
-                 o.weights.string());
+  if (!backbone->has_relative_pose() && relative_pose) {
+    spdlog::warn("{}: a {} checkpoint without relative-pose queries; using its absolute poses",
+                 o.weights.string(), backbone_name);
     relative_pose = false;
   }
-  SCAL3R_THROW_CHECK(relative_pose || model.config.pose_head)
+  SCAL3R_THROW_CHECK(relative_pose || backbone->has_absolute_pose())
       << o.weights.string() << ": the model has neither relative-pose queries nor a pose head";
   OnlinePipelineOptions pipeline_options = o.pipeline;
   nn::LoopDescriptorModel loop_model(nullptr);
   if (!o.loop_weights.empty()) {
     nn::LoopDescriptorLoadOptions lo;
-    lo.device = load.device;
+    lo.device = device;
     loop_model = nn::LoadLoopDescriptorModel(o.loop_weights, o.loop_backbone, lo);
     pipeline_options.enable_loop_closure = true;
   }
   const int64_t expected_frames = source->size_hint();
   int64_t expected_views = expected_frames;
   if (o.reset_interval > 0) expected_views += expected_frames / o.reset_interval;
-  OnlinePipeline pipeline(model.model, pipeline_options, expected_views, loop_model);
+  OnlinePipeline pipeline(backbone, pipeline_options, expected_views, loop_model);
 
   std::filesystem::create_directories(o.out);
   std::ofstream partial_trajectory(o.out / "trajectory.tum", std::ios::trunc);
@@ -120,7 +225,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   int first_width = -1, first_height = -1;
   std::string first_name;
   while (auto frame = source->Next()) {
-    const PreprocessedImage pre = PreprocessLikeCut3r(frame->image, o.size);
+    const PreprocessedImage pre =
+        is_stream3r ? PreprocessLikeStream3r(frame->image, size, o.crop) : PreprocessLikeCut3r(frame->image, size);
     if (first_width < 0) {
       first_width = pre.image.width;
       first_height = pre.image.height;
@@ -132,7 +238,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
     const std::vector<float> planes = NormalizeToPlanes(pre.image);
     const torch::Tensor image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, first_height, first_width})
                                     .clone()
-                                    .to(load.device);
+                                    .to(device);
     // TUM-style file names ("1311868164.363181.png") carry the timestamp.
     double stamp = static_cast<double>(frame->index);
     {
@@ -153,13 +259,13 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
       is_overlap.push_back(copy == 1);
       frame_of_view.push_back(frame->index);
       stamp_of_view.push_back(stamp);
-      absolute.push_back(PoseFromCut3r(r.frame.head.camera_pose[0]));
+      absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromMatrixTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
       if (r.keyframe.is_keyframe) {
         KeyframePoints kp;
         kp.view = r.view;
-        const torch::Tensor pts = r.frame.head.pts3d_in_self_view[0].to(torch::kFloat32).cpu().contiguous();
-        const torch::Tensor conf = r.frame.head.conf_self[0].to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
         const float* P = pts.data_ptr<float>();
         const float* C = conf.data_ptr<float>();
         for (int y = 0; y < first_height; y += o.point_subsample) {
@@ -176,8 +282,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
       if (!is_overlap.back() && o.save_maps) {
         // Depth (z of the self point map) and confidence, full resolution.
         std::filesystem::create_directories(o.out / "maps");
-        const torch::Tensor depth = r.frame.head.pts3d_in_self_view[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
-        const torch::Tensor conf = r.frame.head.conf_self[0].to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor depth = r.frame.points_cam[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
         const std::string stem = std::filesystem::path(frame->name).stem().string();
         const std::vector<int64_t> hw = {first_height, first_width};
         WriteNpy(o.out / "maps" / (stem + "_depth.npy"), hw,
@@ -233,7 +339,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   nlohmann::ordered_json report;
   report["options"] = {{"input", o.input.string()}, {"weights", o.weights.string()},
                        {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
-                       {"size", o.size}, {"frame_interval", o.frames.frame_interval},
+                       {"backbone", backbone_name}, {"size", size}, {"crop", o.crop},
+                       {"cache_window", o.cache_window}, {"kf_gate", o.pipeline.gate == OnlinePipelineOptions::Gate::kOn ? "on" : o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off" : "auto"}, {"frame_interval", o.frames.frame_interval},
                        {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
                        {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
                        {"loop_closure", pipeline_options.enable_loop_closure},
@@ -242,7 +349,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                        {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
                        {"num_init_frames", o.pipeline.keyframes.num_init_frames},
                        {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
-                       {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", model.model_string}};
+                       {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", model_string}};
   report["summary"] = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
                        {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds},
                        {"fps", static_cast<double>(summary.frames) / summary.seconds},

@@ -16,12 +16,16 @@ namespace scal3r {
 
 struct ReconstructionOptions {
   std::filesystem::path input;    // image folder or video file
-  std::filesystem::path weights;  // Scal3R-CUT3R / CUT3R checkpoint (.pth or .safetensors)
+  std::filesystem::path weights;  // Scal3R-CUT3R / CUT3R / Scal3R-STream3R / STream3R checkpoint
+  std::string backbone = "auto";  // auto (from the checkpoint), cut3r, stream3r
+  std::filesystem::path model_config;  // STream3R: config.json (default: next to the weights)
   std::filesystem::path loop_weights;   // dino_salad.ckpt (enables loop closure)
   std::filesystem::path loop_backbone;  // dinov2_vitb14_pretrain.pth, when dino_salad lacks it
   std::filesystem::path out = "scal3r_out";
   FrameSourceOptions frames;
-  int size = 512;            // 512 or 224 (the reference's preprocessing)
+  int size = 0;              // 0: the backbone's (CUT3R 512, or 224; STream3R 518, a multiple of 14)
+  bool crop = false;         // STream3R: centre-crop to multiples of 14 instead of resizing
+  int cache_window = 0;      // STream3R: 0 causal KV cache, else anchor + last n frames
   int reset_interval = 0;    // reset the state every N frames (0: never); adds overlap views
   bool relative_pose = true;  // false: CUT3R's own absolute poses (the global-anchor baseline)
   OnlinePipelineOptions pipeline;
@@ -43,11 +47,22 @@ struct ReconstructionSummary {
   double seconds = 0.0;
 };
 
-// The reference's per-benchmark settings (scal3r-cut3r.md section 6.1): "default" (kf_window 4,
-// nkf 0, 5 init frames; keyframe gating on above 60 views), "tum", "scannet" (as default),
-// "sintel" (K = 8, nkf 8), "vkitti" (K = 12, nkf 12, no gate, reset every 10), "kitti"
-// (K = 12, nkf 8, no gate, reset every 10, 2 init frames, loop gap 200). Throws for other names.
-void ApplyReconstructionPreset(const std::string& name, ReconstructionOptions* options);
+// The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").
+// CUT3R (scal3r-cut3r.md section 6.1): "default" (kf_window 4, nkf 0, 5 init frames; keyframe
+// gating on above 60 views), "tum", "scannet" (as default), "sintel" (K = 8, nkf 8), "vkitti"
+// (K = 12, nkf 12, no gate, reset every 10), "kitti" (K = 12, nkf 8, no gate, reset every 10,
+// 2 init frames, loop gap 200).
+// STream3R (stream3r.md section 5.1): "tum", "scannet" (causal, K = kf_window = 12, nkf 0,
+// keyframe-only cache, 1 init frame, sigmas 0.1/0.3, global pose init, global prior 0.01),
+// "sintel" (window 20, K 20, nkf 24, 2 init, sigmas 0.1/0.3), "vkitti" (window 8, K 8, nkf 0,
+// 2 init, sigmas 0.1/0.3, reset every 20), "kitti" (window 12, K 12, nkf 8, 2 init, reset every
+// 10, loop gap 200, sigmas 0.5/0.5), "default" (the session's defaults: causal, kf_window 5,
+// K = the checkpoint's max_ref_frames (4), 1 init frame). Throws for other names.
+void ApplyReconstructionPreset(const std::string& name, const std::string& backbone, ReconstructionOptions* options);
+
+// "cut3r" or "stream3r": options.backbone, or (auto) what the checkpoint holds. Throws for a
+// missing or unreadable file.
+std::string ResolveBackbone(const ReconstructionOptions& options);
 
 // Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
 // differently sized frames), leaving what was written valid.
