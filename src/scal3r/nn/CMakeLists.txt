@@ -19,7 +19,11 @@ scal3r_add_test(MODULE nn NAME salad_parity_test SRCS salad_parity_test.cc
   DEPS scal3r::nn nlohmann_json::nlohmann_json)
 # Parity with the reference on ../shared/fixtures/stream3r_tiny (or $SCAL3R_STREAM3R_FIXTURE).
 scal3r_add_test(MODULE nn NAME stream3r_parity_test SRCS stream3r_parity_test.cc DEPS scal3r::nn)
-foreach(t stream3r_parity_test model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test
+# The full-size Scal3R-STream3R key -> shape list (../shared/fixtures/manifests/scal3r_stream3r.json).
+scal3r_add_test(MODULE nn NAME stream3r_manifest_test SRCS stream3r_manifest_test.cc
+  DEPS scal3r::nn nlohmann_json::nlohmann_json)
+scal3r_add_test(MODULE nn NAME stream3r_stream_test SRCS stream3r_stream_test.cc DEPS scal3r::nn)
+foreach(t stream3r_stream_test stream3r_parity_test stream3r_manifest_test model_string_test layers_test cut3r_loader_test cut3r_parity_test cut3r_manifest_test
           salad_parity_test)
   if(TARGET scal3r_nn_${t})
     target_precompile_headers(scal3r_nn_${t} REUSE_FROM scal3r_nn)

@@ -58,6 +58,25 @@ torch::Tensor UvEmbedding(int64_t C, int64_t h, int64_t w, double aspect, const 
   return (emb.reshape({h, w, C}).permute({2, 0, 1}).unsqueeze(0) * 0.1).to(opts.dtype());
 }
 
+// softmax(q k^T / sqrt(d)) v over blocks of query rows, so that a score block holds at most
+// ~4 M floats: with a long KV cache the full score matrix (heads x P x cached tokens) would be
+// gigabytes, and the row blocks give the same rows (each row's softmax is independent).
+torch::Tensor ChunkedAttention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v) {
+  // The scale goes on q (N x D) rather than on the scores (N x M): the same up to rounding.
+  const torch::Tensor qs = q * (1.0 / std::sqrt(static_cast<double>(q.size(-1))));
+  const torch::Tensor kt = k.transpose(-2, -1);
+  const int64_t Nq = q.size(2);
+  const int64_t per_row = q.size(0) * q.size(1) * k.size(2);
+  const int64_t rows = std::max<int64_t>(1, (int64_t{1} << 22) / std::max<int64_t>(1, per_row));
+  if (rows >= Nq) return torch::matmul(torch::softmax(torch::matmul(qs, kt), -1), v);
+  std::vector<torch::Tensor> blocks;
+  for (int64_t r = 0; r < Nq; r += rows) {
+    const torch::Tensor qb = qs.narrow(2, r, std::min(rows, Nq - r));
+    blocks.push_back(torch::matmul(torch::softmax(torch::matmul(qb, kt), -1), v));
+  }
+  return torch::cat(blocks, 2);
+}
+
 int64_t CountIndexed(const std::map<std::string, std::vector<int64_t>>& shapes, const std::string& prefix) {
   std::set<int64_t> ids;
   for (const auto& [key, shape] : shapes) {
@@ -105,6 +124,29 @@ void Stream3rConfig::ApplyJson(const nlohmann::json& j_in) {
   get_int("cam_iterations", &cam_iterations);
   get_int("dpt_features", &dpt_features);
   get_int("num_rel_pose_tokens", &num_rel_pose_tokens);
+  get_int("dino_depth", &dino_depth);
+  get_int("agg_depth", &depth);
+  get_int("num_register_tokens", &num_register_tokens);
+  get_int("cam_trunk_depth", &cam_trunk_depth);
+  const auto get_ratio = [&](const char* key, int64_t width, int64_t* out) {
+    if (!j.contains(key)) return;
+    SCAL3R_THROW_CHECK(j[key].is_number()) << "config key '" << key << "' must be a number, got " << j[key].dump();
+    *out = static_cast<int64_t>(std::llround(j[key].get<double>() * static_cast<double>(width)));
+  };
+  get_ratio("dino_mlp_ratio", embed_dim, &dino_mlp_hidden);
+  get_ratio("agg_mlp_ratio", embed_dim, &mlp_hidden);
+  get_ratio("cam_mlp_ratio", 2 * embed_dim, &cam_mlp_hidden);
+  if (j.contains("embed_dim")) {
+    // Widths that follow the embedding width in the reference's constructors.
+    pose_branch_hidden = embed_dim;
+    prev_pose_proj_hidden = 4 * embed_dim;
+    rel_pose_decoder_hidden = 8 * embed_dim;
+  }
+  if (j.contains("dpt_out_channels")) {
+    SCAL3R_THROW_CHECK(j["dpt_out_channels"].is_array() && j["dpt_out_channels"].size() == 4)
+        << "config key 'dpt_out_channels' must be a list of 4 widths, got " << j["dpt_out_channels"].dump();
+    dpt_out_channels = j["dpt_out_channels"].get<std::vector<int64_t>>();
+  }
   get_int("max_ref_frames", &max_ref_frames);
   if (j.contains("rope_freq")) {
     SCAL3R_THROW_CHECK(j["rope_freq"].is_number()) << "config key 'rope_freq' must be a number";
@@ -219,9 +261,7 @@ torch::Tensor Stream3rAttentionImpl::forward(const torch::Tensor& x, const torch
     v = torch::cat({cache->v, v}, 2);
   }
   if (updated != nullptr) *updated = {k, v};
-  const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
-  const torch::Tensor attn = torch::softmax(torch::matmul(q, k.transpose(-2, -1)) * scale, -1);
-  return proj(MergeHeads(torch::matmul(attn, v)));
+  return proj(MergeHeads(ChunkedAttention(q, k, v)));
 }
 
 Stream3rBlockImpl::Stream3rBlockImpl(int64_t dim, int64_t heads, int64_t mlp_hidden, bool qk_norm, double eps) {

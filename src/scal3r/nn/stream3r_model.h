@@ -57,11 +57,13 @@ struct Stream3rConfig {
   int64_t prev_pose_proj_hidden = 4096;
   int64_t rel_pose_decoder_hidden = 8192;
 
-  // Keys of a STream3R constructor / config.json ("model" level or top level): img_size,
-  // patch_size, embed_dim, dino_heads, agg_heads, cam_heads, cam_iterations, dpt_layers,
-  // dpt_features, rope_freq, aa_order (only ["frame", "global"]), aa_block_size (only 1),
-  // use_rel_pose_prompt, num_rel_pose_tokens, max_ref_frames. Unknown keys are ignored; a value
-  // of the wrong type throws naming the key.
+  // Keys of a config.json ("model" level or top level, the names of the fixtures and manifests):
+  // patch_size, embed_dim, dino_depth, dino_heads, dino_mlp_ratio, agg_depth, agg_heads,
+  // agg_mlp_ratio, num_register_tokens, rope_freq, cam_trunk_depth, cam_heads, cam_mlp_ratio,
+  // cam_iterations, dpt_features, dpt_out_channels, dpt_layers, aa_order (only ["frame",
+  // "global"]), aa_block_size (only 1), use_rel_pose_prompt, num_rel_pose_tokens,
+  // max_ref_frames. Unknown keys are ignored; a value of the wrong type throws naming the key.
+  // Shapes (InferFromShapes) override the widths and depths when weights are loaded.
   void ApplyJson(const nlohmann::json& json);
   // Widths, depths, register counts and the Scal3R parts from the state dict's shapes.
   void InferFromShapes(const std::map<std::string, std::vector<int64_t>>& shapes);
