@@ -50,5 +50,54 @@ TEST(OnlinePipeline, Scal3rQueriesTheBufferAndGatesState) {
   EXPECT_FALSE(second.state_committed);  // gated: a non-keyframe runs read-only
 }
 
+// The STream3R backbone in the same loop, with the keyframe-only cache (the gate) and the global
+// pose initialisation of its TUM setting: only committed views enter the KV cache.
+TEST(OnlinePipeline, Stream3rKeyframeOnlyCache) {
+  torch::manual_seed(5);
+  nn::Stream3rConfig c;
+  c.embed_dim = 16;
+  c.dino_depth = 1;
+  c.dino_heads = 2;
+  c.dino_mlp_hidden = 32;
+  c.depth = 2;
+  c.num_heads = 2;
+  c.mlp_hidden = 32;
+  c.cam_trunk_depth = 1;
+  c.cam_heads = 2;
+  c.cam_mlp_hidden = 64;
+  c.pose_branch_hidden = 16;
+  c.dpt_layers = {0, 1, 1, 1};
+  c.dpt_features = 8;
+  c.dpt_out_channels = {8, 8, 8, 8};
+  c.dpt_hidden = 8;
+  c.rel_pose = true;
+  c.prev_pose_proj_hidden = 32;
+  c.rel_pose_decoder_hidden = 32;
+  nn::Stream3rModel model(c);
+  model->eval();
+  auto backbone = std::make_shared<nn::Stream3rBackbone>(model);
+  OnlinePipelineOptions options;
+  options.keyframes.num_init_frames = 1;
+  options.keyframes.overlap_threshold = std::numeric_limits<double>::max();
+  options.keyframes.min_confidence = 1.0;
+  options.gate = OnlinePipelineOptions::Gate::kOn;
+  options.global_pose_init = true;
+  options.global_prior_sigma = 0.01;
+  options.loop_robust = false;
+  OnlinePipeline pipeline(backbone, options, 4);
+  const ViewResult first = pipeline.ProcessView(torch::rand({1, 3, 28, 42}) * 2 - 1);
+  EXPECT_TRUE(first.state_committed);
+  EXPECT_EQ(backbone->stream().cache().num_frames, 1);
+  for (int i = 0; i < 3; ++i) {
+    const ViewResult r = pipeline.ProcessView(torch::rand({1, 3, 28, 42}) * 2 - 1);
+    EXPECT_EQ(r.frame.relative_poses.size(1), 1);  // the keyframe 0 (nkf 0 drops the others)
+    EXPECT_FALSE(r.state_committed);
+    EXPECT_EQ(backbone->stream().cache().num_frames, 1);
+  }
+  const std::vector<Rigid3d> poses = pipeline.Finalize();
+  ASSERT_EQ(poses.size(), 4u);
+  for (const Rigid3d& p : poses) EXPECT_TRUE(p.translation().allFinite());
+}
+
 }  // namespace
 }  // namespace scal3r
