@@ -1,7 +1,7 @@
 scal3r_add_library(NAME io
   SRCS trajectory.cc trajectory_io.cc association.cc
        mapped_file.cc tensor_view.cc zip_archive.cc pickle.cc checkpoint.cc safetensors.cc
-       g2o_io.cc image_preprocess.cc ply_writer.cc frame_source.cc npy.cc
+       g2o_io.cc image_preprocess.cc ply_writer.cc frame_source.cc npy.cc tartanair.cc
   PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json
   PRIVATE_DEPS opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio)
 target_include_directories(scal3r_io PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -26,6 +26,9 @@ void WriteImageRgb(const std::filesystem::path& path, const RgbImage& image);
 
 enum class PilFilter { kBicubic, kLanczos };
 
+// Pixels [left, right) x [top, bottom). Throws scal3r::Error for a box outside the image.
+RgbImage Crop(const RgbImage& image, int left, int top, int right, int bottom);
+
 // Pillow's Image.resize(size, BICUBIC | LANCZOS): separable, horizontal pass first, filter support
 // scaled by the downscale factor, coefficients in 22-bit fixed point, rounding and clipping as
 // Pillow does, so results match Pillow byte for byte.

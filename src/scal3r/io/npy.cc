@@ -1,5 +1,8 @@
 #include "scal3r/io/npy.h"
 
+#include "scal3r/io/mapped_file.h"
+#include "scal3r/io/zip_archive.h"
+
 #include <cctype>
 #include <cstring>
 #include <string>
@@ -36,9 +39,24 @@ std::string HeaderField(const std::string& header, const std::string& key, const
 
 }  // namespace
 
-NpyArray ReadNpy(const std::filesystem::path& path) {
+NpyArray ReadNpy(const std::filesystem::path& path) { return ParseNpy(ReadFileToString(path), path.string()); }
+
+std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path) {
   const std::string what = path.string();
-  const std::string bytes = ReadFileToString(path);
+  auto file = MappedFile::Open(path);
+  SCAL3R_THROW_CHECK(ZipArchive::LooksLikeZip(file->data(), file->size())) << what << ": not a .npz (zip) file";
+  const ZipArchive zip(file);
+  std::map<std::string, NpyArray> arrays;
+  for (const ZipRecord& r : zip.records()) {
+    SCAL3R_THROW_CHECK(r.compression == 0) << what << ": " << r.name << " is compressed (np.savez_compressed is not supported)";
+    std::string name = r.name;
+    if (name.size() > 4 && name.compare(name.size() - 4, 4, ".npy") == 0) name.resize(name.size() - 4);
+    arrays[name] = ParseNpy(std::string(reinterpret_cast<const char*>(zip.Data(r)), r.size), what + ":" + r.name);
+  }
+  return arrays;
+}
+
+NpyArray ParseNpy(const std::string& bytes, const std::string& what) {
   SCAL3R_THROW_CHECK(bytes.size() >= 10 && bytes.compare(0, 6, "\x93NUMPY") == 0) << what << ": not a .npy file";
   const int major = static_cast<uint8_t>(bytes[6]);
   size_t header_len, offset;

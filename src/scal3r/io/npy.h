@@ -4,6 +4,8 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <map>
+#include <string>
 #include <vector>
 
 namespace scal3r {
@@ -16,6 +18,10 @@ struct NpyArray {
 // Reads `path`; Fortran-ordered arrays are transposed to row-major. Throws scal3r::Error naming
 // the file for a bad magic, header, dtype or size.
 NpyArray ReadNpy(const std::filesystem::path& path);
+// The same for the bytes of a .npy file; `what` names it in errors.
+NpyArray ParseNpy(const std::string& bytes, const std::string& what);
+// Every array of a .npz archive (np.savez: stored zip members "<name>.npy"), by name without ".npy".
+std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path);
 
 // Writes a row-major float32 array (format 1.0, little endian), atomically.
 void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values);

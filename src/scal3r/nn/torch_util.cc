@@ -3,6 +3,7 @@
 #include <cstring>
 
 #include "scal3r/io/checkpoint.h"
+#include "scal3r/util/logging.h"
 
 namespace scal3r {
 namespace nn {
@@ -40,6 +41,29 @@ std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& 
   std::map<std::string, torch::Tensor> out;
   for (const CheckpointTensor& t : LoadCheckpoint(path).tensors) out[t.key] = TensorFromView(t.view);
   return out;
+}
+
+TensorView ViewOfTensor(const torch::Tensor& tensor) {
+  auto owned = std::make_shared<torch::Tensor>(tensor.detach().cpu().contiguous().clone());
+  TensorView v;
+  switch (owned->scalar_type()) {
+    case torch::kFloat32: v.dtype = DType::kFloat32; break;
+    case torch::kFloat64: v.dtype = DType::kFloat64; break;
+    case torch::kFloat16: v.dtype = DType::kFloat16; break;
+    case torch::kBFloat16: v.dtype = DType::kBFloat16; break;
+    case torch::kInt64: v.dtype = DType::kInt64; break;
+    case torch::kInt32: v.dtype = DType::kInt32; break;
+    case torch::kUInt8: v.dtype = DType::kUInt8; break;
+    case torch::kBool: v.dtype = DType::kBool; break;
+    default: SCAL3R_THROW() << "no safetensors dtype for " << owned->scalar_type();
+  }
+  v.shape = owned->sizes().vec();
+  v.strides = owned->strides().vec();
+  v.storage_offset = 0;
+  v.storage_data = static_cast<const uint8_t*>(owned->data_ptr());
+  v.storage_numel = owned->numel();
+  v.owner = owned;
+  return v;
 }
 
 }  // namespace nn

@@ -19,6 +19,10 @@ torch::Dtype TorchDtype(DType dtype);
 // may be unaligned and must outlive no file), laid out contiguously.
 torch::Tensor TensorFromView(const TensorView& view);
 
+// A view of `tensor`'s values as a contiguous CPU copy (float32, float64, int64, uint8/bool,
+// float16, bfloat16 as they are) that the view keeps alive: for writing safetensors.
+TensorView ViewOfTensor(const torch::Tensor& tensor);
+
 // Every tensor of a checkpoint file (see io/checkpoint.h), by key, as CPU tensors.
 std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& path);
 
