@@ -18,6 +18,7 @@ constexpr int kExitBadInput = 2;
 int RunEval(int argc, char** argv);
 int RunCheckpoint(int argc, char** argv);
 int RunBench(int argc, char** argv);
+int RunTrain(int argc, char** argv);
 int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);

@@ -23,7 +23,8 @@ const std::vector<Command>& Commands() {
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
-      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop"},
+      {"train", &scal3r::RunTrain, "Train the relative-pose tokens on TartanAir"},
+      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train"},
   };
   return commands;
 }

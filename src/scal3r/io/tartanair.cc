@@ -86,6 +86,14 @@ TartanAirSequence TartanAirSequence::Open(const std::filesystem::path& dir) {
                                           << ": not a TartanAir sequence (no pose_left.txt + image_left/, no *_cam.npz)";
   }
   SCAL3R_THROW_CHECK(!s.stems_.empty()) << dir.string() << ": TartanAir sequence without frames";
+  // Every frame's files exist (reading them waits until a sample needs them).
+  for (const std::string& stem : s.stems_) {
+    const std::vector<std::filesystem::path> files =
+        s.layout_ == TartanAirLayout::kRaw
+            ? std::vector<std::filesystem::path>{dir / "depth_left" / (stem + "_left_depth.npy")}
+            : std::vector<std::filesystem::path>{dir / (stem + "_rgb.png"), dir / (stem + "_depth.npy")};
+    for (const auto& f : files) SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(f)) << f.string() << ": missing";
+  }
   return s;
 }
 

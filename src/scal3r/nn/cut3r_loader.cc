@@ -44,7 +44,16 @@ LoadedCut3r LoadCut3r(const Checkpoint& checkpoint, const Cut3rLoadOptions& opti
       if (StartsWith(key, "dec_blocks.")) fallback["dec_blocks_state." + key.substr(11)] = key;
     }
   }
-  LoadStateDictStrict(*loaded.model, tensors, /*ignore=*/{}, fallback, &loaded.copied_keys);
+  std::vector<std::string> optional;
+  const bool init_relative_pose = options.allow_missing_relative_pose && loaded.config.relative_pose &&
+                                  tensors.count("relative_pose_token") == 0;
+  if (init_relative_pose) optional = {"relative_pose_token", "prev_pose_proj.", "downstream_head.relative_pose_head."};
+  LoadStateDictStrict(*loaded.model, tensors, /*ignore=*/{}, fallback, &loaded.copied_keys, optional);
+  if (init_relative_pose) {
+    torch::NoGradGuard no_grad;
+    loaded.model->relative_pose_token.copy_(torch::randn(loaded.model->relative_pose_token.sizes()) * 0.02);
+    loaded.initialised_relative_pose = true;
+  }
   loaded.model->SetRopeIdentityForNegative(options.rope_identity_for_negative);
   loaded.model->to(options.device);
   loaded.model->eval();

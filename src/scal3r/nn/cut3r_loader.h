@@ -24,6 +24,10 @@ struct Cut3rLoadOptions {
   // Leave negative RoPE positions unrotated (Scal3R's pure-PyTorch fallback) instead of the
   // compiled kernel's rotation by a negative angle (the default, which the fixtures use).
   bool rope_identity_for_negative = false;
+  // Training from a plain CUT3R checkpoint: relative_pose_token, prev_pose_proj and the relative
+  // pose head may be missing from the file; they are then initialised as the reference does
+  // (token N(0, 1) * 0.02 from torch's generator, the MLPs with PyTorch's default init).
+  bool allow_missing_relative_pose = false;
 };
 
 struct LoadedCut3r {
@@ -31,6 +35,7 @@ struct LoadedCut3r {
   Cut3rConfig config;
   std::string model_string;
   std::vector<std::string> copied_keys;   // parameters filled by a load rule (dec_blocks_state)
+  bool initialised_relative_pose = false;  // the relative-pose tensors were not in the file
 };
 
 LoadedCut3r LoadCut3r(const std::filesystem::path& path,

@@ -64,7 +64,7 @@ std::map<std::string, TensorView> StateDictOf(const Checkpoint& checkpoint) {
 void LoadStateDictStrict(torch::nn::Module& module, const std::map<std::string, TensorView>& tensors,
                          const std::vector<std::string>& ignore,
                          const std::map<std::string, std::string>& fallback,
-                         std::vector<std::string>* copied) {
+                         std::vector<std::string>* copied, const std::vector<std::string>& optional) {
   // Group the module's names by tensor (aliases share one).
   std::vector<std::pair<torch::Tensor, std::vector<std::string>>> params;
   std::unordered_map<const void*, size_t> index;
@@ -100,6 +100,11 @@ void LoadStateDictStrict(torch::nn::Module& module, const std::map<std::string, 
           break;
         }
       }
+    }
+    if (view == nullptr) {
+      bool may_miss = false;
+      for (const std::string& prefix : optional) may_miss = may_miss || StartsWith(names.front(), prefix);
+      if (may_miss) continue;
     }
     SCAL3R_THROW_CHECK(view != nullptr)
         << "checkpoint has no tensor for parameter " << names.front() << " (shape "

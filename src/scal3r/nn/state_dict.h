@@ -1,6 +1,7 @@
 // What every backbone loader shares: finding the state dict in a checkpoint and copying it into
 // a module strictly (every parameter from the file, every file tensor used or explicitly
-// ignored, shapes equal). CUT3R and STream3R loaders differ only in how they build the module.
+// ignored, shapes equal; parameters whose name starts with an `optional` prefix may be missing and
+// keep their initialisation). CUT3R and STream3R loaders differ only in how they build the module.
 #pragma once
 
 #include <map>
@@ -25,7 +26,8 @@ std::map<std::string, TensorView> StateDictOf(const Checkpoint& checkpoint);
 void LoadStateDictStrict(torch::nn::Module& module, const std::map<std::string, TensorView>& tensors,
                          const std::vector<std::string>& ignore,
                          const std::map<std::string, std::string>& fallback,
-                         std::vector<std::string>* copied = nullptr);
+                         std::vector<std::string>* copied = nullptr,
+                         const std::vector<std::string>& optional = {});
 
 // Tensor shapes by key.
 std::map<std::string, std::vector<int64_t>> ShapesOf(const std::map<std::string, TensorView>& tensors);

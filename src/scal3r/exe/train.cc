@@ -1,0 +1,97 @@
+// scal3r train: fine-tuning of Scal3R's relative-pose tokens on TartanAir (train/training_run.h).
+#include <unistd.h>
+
+#include <cstdio>
+#include <regex>
+#include <string>
+#include <thread>
+
+#include <CLI/CLI.hpp>
+#include <torch/torch.h>
+
+#include "scal3r/exe/command.h"
+#include "scal3r/train/training_run.h"
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+
+int RunTrain(int argc, char** argv) {
+  CLI::App app("Train Scal3R's relative-pose tokens on TartanAir (frozen CUT3R backbone).", "scal3r train");
+  train::TrainingRunOptions o;
+  int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<std::string> resolutions;
+  bool no_augment = false, no_jitter = false;
+  int log_every = 1;
+  app.add_option("--data", o.data.roots, "TartanAir folders (original layout or preprocess_tartanair.py's); "
+                 "every sequence below them is used")->required();
+  app.add_option("--init", o.init, "Initial checkpoint: Scal3R-CUT3R, or plain CUT3R (relative-pose tensors are "
+                 "then initialised)");
+  app.add_option("--out", o.out, "Output folder (checkpoint.safetensors, model.safetensors, log.jsonl, train.json)")
+      ->required();
+  app.add_flag("--resume", o.resume, "Continue from OUT/checkpoint.safetensors (--init defaults to OUT/model.safetensors)");
+  app.add_option("--epochs", o.optimizer.epochs, "Epochs (LR schedule length)")->capture_default_str();
+  app.add_option("--batch", o.loader.batch_size, "Samples per step")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--samples-per-epoch", o.loader.samples_per_epoch, "Samples per epoch")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--lr", o.optimizer.lr, "Peak learning rate")->capture_default_str();
+  app.add_option("--min-lr", o.optimizer.min_lr, "Final learning rate of the cosine")->capture_default_str();
+  app.add_option("--warmup-epochs", o.optimizer.warmup_epochs, "Linear warm-up epochs")->capture_default_str();
+  app.add_option("--weight-decay", o.optimizer.weight_decay, "AdamW weight decay (matrices and the token)")
+      ->capture_default_str();
+  app.add_option("--clip-grad", o.optimizer.clip_grad_norm, "Gradient-norm clip (0: off)")->capture_default_str();
+  app.add_option("--resolution", resolutions, "Training resolution WxH, repeatable (default: the reference's ten "
+                 "512-wide ones, one per batch)");
+  app.add_option("--num-views", o.data.sampler.num_views, "Views per sample")->check(CLI::Range(2, 64))->capture_default_str();
+  app.add_option("--aug-crop", o.data.aug_crop, "Crop augmentation: up to n-1 extra pixels before the rescale")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  bool no_repeat = false;
+  app.add_flag("--no-repeat", no_repeat, "No samples from the last start frames of a sequence, where the reference "
+               "repeats frames (zero GT translation)");
+  app.add_flag("--no-augment", no_augment, "No crop augmentation and no colour jitter");
+  app.add_flag("--no-color-jitter", no_jitter, "No colour jitter");
+  app.add_option("--workers", o.loader.workers, "Data-loading threads (batches prepared ahead)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_option("--seed", o.loader.seed, "Seed of sampling, augmentation and new tensors")->capture_default_str();
+  app.add_option("--max-steps", o.max_steps, "Stop after this many steps in total (0: all epochs)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--save-every", o.save_every, "Steps between checkpoints (0: every epoch and at the end)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--log-every", log_every, "Print every n-th step")->check(CLI::PositiveNumber);
+  app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
+  app.add_flag("--bf16", o.bf16_autocast, "CUDA: bfloat16 autocast as the reference's bf16-mixed training");
+  app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  if (no_augment) {
+    o.data.aug_crop = 0;
+    no_jitter = true;
+  }
+  o.data.color_jitter = !no_jitter;
+  o.data.sampler.allow_repeat = !no_repeat;
+  torch::set_num_threads(threads);
+  return RunGuarded([&] {
+    if (!resolutions.empty()) {
+      o.data.resolutions.clear();
+      const std::regex wxh(R"((\d+)x(\d+))");
+      for (const std::string& r : resolutions) {
+        std::smatch m;
+        SCAL3R_THROW_CHECK(std::regex_match(r, m, wxh)) << "--resolution '" << r << "' is not WxH (e.g. 512x384)";
+        o.data.resolutions.emplace_back(std::stoi(m[1]), std::stoi(m[2]));
+      }
+    }
+    SCAL3R_THROW_CHECK(o.resume || !o.init.empty()) << "--init is required (or --resume)";
+    const train::TrainingRunSummary s = train::RunTraining(o, [&](const train::StepReport& r) {
+      if (r.step % log_every != 0) return;
+      std::fprintf(stderr, "[scal3r train] epoch %lld it %lld step %lld  loss %.5f (t %.4f, R %.4f)  lr %.3g  |g| %.3g  %.2f samples/s\n",
+                   static_cast<long long>(r.epoch), static_cast<long long>(r.iteration), static_cast<long long>(r.step),
+                   r.stats.loss, r.stats.trans, r.stats.rot, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
+    });
+    std::printf("scal3r train: %lld steps (%lld this run), eval loss %.5f -> %.5f, %.2f samples/s, %.1f s\n"
+                "  outputs in %s: checkpoint.safetensors (resume), model.safetensors (scal3r run --weights), "
+                "log.jsonl, train.json\n",
+                static_cast<long long>(s.steps), static_cast<long long>(s.steps_this_run), s.initial_eval_loss,
+                s.final_eval_loss, s.samples_per_s, s.seconds, o.out.string().c_str());
+    return kExitSuccess;
+  });
+}
+
+}  // namespace scal3r

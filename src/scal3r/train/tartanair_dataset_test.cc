@@ -1,0 +1,90 @@
+// The 4-view sampler, the colour jitter and the batch loader's determinism (no data needed).
+#include "scal3r/train/tartanair_dataset.h"
+
+#include <algorithm>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "scal3r/util/logging.h"
+
+namespace scal3r {
+namespace train {
+namespace {
+
+TEST(ViewSampler, FramesAreInTheSequenceAndFollowTheCaseProbabilities) {
+  ViewSamplerOptions o;
+  std::mt19937_64 rng(7);
+  int video = 0, fixed = 0, total = 0;
+  for (int trial = 0; trial < 4000; ++trial) {
+    const int64_t length = 40, start = trial % 30;
+    const SampledViews s = SampleViews(length, start, o, rng);
+    ASSERT_EQ(s.frames.size(), 4u);
+    EXPECT_EQ(std::set<int64_t>(s.frames.begin(), s.frames.end()).size(), 4u) << "distinct frames";
+    for (const int64_t f : s.frames) {
+      EXPECT_GE(f, start);
+      EXPECT_LT(f, length);
+    }
+    EXPECT_EQ(*std::min_element(s.frames.begin(), s.frames.end()), start);  // the start frame is always in
+    if (s.is_video) {
+      ++video;
+      EXPECT_TRUE(std::is_sorted(s.frames.begin(), s.frames.end()));
+      const int64_t d = s.frames[1] - s.frames[0];
+      if (s.frames[2] - s.frames[1] == d && s.frames[3] - s.frames[2] == d) ++fixed;
+    }
+    ++total;
+  }
+  // video 0.8; of those, 0.8 fixed (random strides are equal by chance now and then).
+  EXPECT_NEAR(static_cast<double>(video) / total, 0.8, 0.03);
+  EXPECT_NEAR(static_cast<double>(fixed) / video, 0.8, 0.06);
+}
+
+TEST(ViewSampler, ExactAndRepeatCases) {
+  ViewSamplerOptions o;
+  std::mt19937_64 rng(3);
+  // Exactly 3 frames after the start: consecutive, no randomness.
+  const SampledViews exact = SampleViews(10, 6, o, rng);
+  EXPECT_EQ(exact.frames, (std::vector<int64_t>{6, 7, 8, 9}));
+  EXPECT_TRUE(exact.is_video);
+  // Two frames after the start: the repeat branch puts frames in twice.
+  bool repeated = false;
+  for (int k = 0; k < 50; ++k) {
+    const SampledViews r = SampleViews(10, 7, o, rng);
+    ASSERT_EQ(r.frames.size(), 4u);
+    for (const int64_t f : r.frames) EXPECT_LT(f, 10);
+    repeated = repeated || std::set<int64_t>(r.frames.begin(), r.frames.end()).size() < 4;
+  }
+  EXPECT_TRUE(repeated);
+  o.allow_repeat = false;
+  EXPECT_THROW(SampleViews(10, 7, o, rng), scal3r::Error);
+}
+
+TEST(ColorJitter, IdentityAndSequenceConsistency) {
+  const std::vector<uint8_t> rgb = {0, 128, 255, 10, 20, 30, 200, 100, 50, 255, 255, 255};
+  ColorJitter identity;
+  const std::vector<float> planes = identity.Apply(rgb, 2, 2);
+  for (int c = 0; c < 3; ++c) {
+    for (int i = 0; i < 4; ++i) EXPECT_NEAR(planes[c * 4 + i], (rgb[i * 3 + c] / 255.0f - 0.5f) / 0.5f, 1e-6);
+  }
+  std::mt19937_64 rng(11);
+  const ColorJitter j = ColorJitter::Draw(rng);
+  EXPECT_GE(j.brightness, 0.5);
+  EXPECT_LE(j.brightness, 1.5);
+  EXPECT_LE(std::abs(j.hue), 0.1);
+  // One draw gives the same result for every view of a sample; values stay in [-1, 1].
+  const std::vector<float> a = j.Apply(rgb, 2, 2), b = j.Apply(rgb, 2, 2);
+  EXPECT_EQ(a, b);
+  for (const float v : a) {
+    EXPECT_GE(v, -1.0f);
+    EXPECT_LE(v, 1.0f);
+  }
+  // Brightness alone scales.
+  ColorJitter bright;
+  bright.brightness = 0.5;
+  const std::vector<float> half = bright.Apply(rgb, 2, 2);
+  EXPECT_NEAR(half[2], ((200 / 255.0f) * 0.5f - 0.5f) / 0.5f, 1e-6);  // red plane, pixel 2 (R = 200)
+}
+
+}  // namespace
+}  // namespace train
+}  // namespace scal3r
