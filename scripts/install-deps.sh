@@ -9,6 +9,8 @@ packages=(
   build-essential cmake ninja-build ccache pkg-config git
   # fuzzing (scripts/fuzz.sh): clang with libFuzzer and the sanitizer runtimes; unzip for seeds
   clang libclang-rt-14-dev unzip
+  # the training fixture's TartanAir archive (tar -xJf in train_parity_test)
+  tar xz-utils
   # numerics and geometry
   libeigen3-dev libceres-dev libsuitesparse-dev libnanoflann-dev
   # CLI, logging, config and data formats

@@ -189,10 +189,22 @@ int RunBench(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   loop->add_option("--json", loop_options.json, "Write the figures as JSON");
+  BenchTrainOptions train_options;
+  train_options.threads = forward_options.threads;
+  CLI::App* train_cmd = app.add_subcommand(
+      "train", "Training steps of the relative-pose tokens (random weights) per configuration");
+  train_cmd->add_option("--configs", train_options.configs, "Comma-separated: tiny, 224-linear, 512-dpt")->capture_default_str();
+  train_cmd->add_option("--steps", train_options.steps, "Steps per configuration (0: per-config default)");
+  train_cmd->add_option("--batch", train_options.batch, "Samples per step (0: per-config default)");
+  train_cmd->add_option("--views", train_options.views, "Views per sample")->capture_default_str();
+  train_cmd->add_option("--threads", train_options.threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  train_cmd->add_option("--device", train_options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
+  train_cmd->add_option("--json", train_options.json, "Write the figures as JSON");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   if (loop->parsed()) return RunGuarded([&] { return BenchLoop(loop_options); });
   if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
+  if (train_cmd->parsed()) return RunGuarded([&] { return BenchTrain(train_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });
 }
 

@@ -183,6 +183,19 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
 
 }  // namespace
 
+void Cut3rBenchModel(const std::string& name, std::string* model_string, int64_t* height, int64_t* width,
+                     bool* tiny_dpt) {
+  for (const BenchConfig& c : Configs()) {
+    if (c.name != name) continue;
+    *model_string = c.model_string;
+    *height = c.height;
+    *width = c.width;
+    *tiny_dpt = c.tiny_dpt;
+    return;
+  }
+  SCAL3R_THROW() << "unknown benchmark config '" << name << "' (expected tiny, 224-linear, 512-dpt)";
+}
+
 int BenchForward(const BenchForwardOptions& options) {
   const torch::Device device(options.device);
   torch::set_num_threads(options.threads);

@@ -19,4 +19,23 @@ struct BenchForwardOptions {
 
 int BenchForward(const BenchForwardOptions& options);
 
+// The CUT3R benchmark configurations ("tiny", "224-linear", "512-dpt"): model config and frame
+// size. Throws scal3r::Error for other names.
+void Cut3rBenchModel(const std::string& name, std::string* model_string, int64_t* height, int64_t* width,
+                     bool* tiny_dpt);
+
+struct BenchTrainOptions {
+  std::string configs = "tiny,224-linear,512-dpt";
+  int steps = 0;       // 0: per-config default (tiny 6, 224-linear 3, 512-dpt 2)
+  int batch = 0;       // 0: per-config default (tiny 8, 224-linear 2, 512-dpt 1)
+  int views = 4;
+  int threads = 1;
+  std::string device = "cpu";
+  std::string json;
+};
+
+// Samples/s and peak RSS of training steps (forward, loss, backward, AdamW) with random weights,
+// next to the inference forward of the same batch (the baseline) measured in the same run.
+int BenchTrain(const BenchTrainOptions& options);
+
 }  // namespace scal3r

@@ -1,5 +1,7 @@
 #include "scal3r/nn/cut3r_model.h"
 
+#include <optional>
+
 #include <cmath>
 #include <regex>
 
@@ -385,18 +387,46 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
   torch::Tensor s = state.expand({B, state.size(1), state.size(2)});
   const torch::Tensor spos = StatePositions().expand({B, config.state_size, 2});
   std::vector<torch::Tensor> xs;
-  for (int64_t l = 0; l < config.dec_depth; ++l) {
-    const torch::Tensor s_next = dec_blocks_state[l]->as<DecoderBlock>()->forward(
-        s, x, spos, xpos, &rope, 0, masked);
-    const torch::Tensor x_next =
-        dec_blocks[l]->as<DecoderBlock>()->forward(x, s, xpos, spos, &rope, masked, 0);
-    s = s_next;
-    x = x_next;
-    xs.push_back(x);
-    if (record_intermediates) out.dec_state.push_back(s);
+  torch::Tensor split_queries;  // split mode: the query rows after the last layer
+  const bool split = query_rows_only_graph && K > 0 && masked == K && torch::GradMode::is_enabled();
+  if (split) {
+    const int64_t Nb = x.size(1) - K;
+    torch::Tensor xb = x.narrow(1, 0, Nb), q = x.narrow(1, Nb, K);
+    const torch::Tensor xbpos = xpos.narrow(1, 0, Nb), qpos = xpos.narrow(1, Nb, K);
+    for (int64_t l = 0; l < config.dec_depth; ++l) {
+      torch::Tensor s_next, xb_next;
+      {
+        torch::NoGradGuard no_grad;
+        s_next = dec_blocks_state[l]->as<DecoderBlock>()->forward(s, xb, spos, xbpos, &rope, 0, 0);
+        xb_next = dec_blocks[l]->as<DecoderBlock>()->forward(xb, s, xbpos, spos, &rope, 0, 0);
+      }
+      q = dec_blocks[l]->as<DecoderBlock>()->ForwardQueryRows(q, xb, s, qpos, xbpos, spos, &rope);
+      s = s_next;
+      xb = xb_next;
+      xs.push_back(xb);  // backbone rows only: the heads read no query row
+      if (record_intermediates) out.dec_state.push_back(s);
+    }
+    split_queries = q;
+    x = xb;
+  } else {
+    for (int64_t l = 0; l < config.dec_depth; ++l) {
+      const torch::Tensor s_next = dec_blocks_state[l]->as<DecoderBlock>()->forward(
+          s, x, spos, xpos, &rope, 0, masked);
+      const torch::Tensor x_next =
+          dec_blocks[l]->as<DecoderBlock>()->forward(x, s, xpos, spos, &rope, masked, 0);
+      s = s_next;
+      x = x_next;
+      xs.push_back(x);
+      if (record_intermediates) out.dec_state.push_back(s);
+    }
   }
   s = dec_norm_state(s);
-  x = dec_norm(x);
+  {
+    // In split mode x holds the backbone rows: normalised without a graph, the queries apart.
+    std::optional<torch::NoGradGuard> no_grad;
+    if (split) no_grad.emplace();
+    x = dec_norm(x);
+  }
   xs.back() = x;
   if (record_intermediates) {
     out.dec_state.back() = s;
@@ -419,7 +449,8 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
                                             x.narrow(1, 0, 1 + N)};
   out.head = downstream_head->forward(hooks, ppos, H, W);
   if (K > 0) {
-    out.rel_pose_head_in = x.narrow(1, 1 + N, K) + queries;
+    const torch::Tensor query_rows = split ? dec_norm(split_queries) : x.narrow(1, 1 + N, K);
+    out.rel_pose_head_in = query_rows + queries;
     out.rel_pose_raw9 = downstream_head->relative_pose_head(out.rel_pose_head_in);
     out.relative_poses = RelativePosesFromRaw(out.rel_pose_raw9);
   } else {

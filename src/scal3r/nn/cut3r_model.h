@@ -168,6 +168,10 @@ class Cut3rModelImpl : public torch::nn::Module {
 
   Cut3rConfig config;
   RopeOptions rope;
+  // Training: with autograd on, run the decoder's backbone rows without a graph and the query
+  // rows separately (nothing reads them, so the values are the same); backward then stores the K
+  // query rows per layer instead of every image token. Needs masked (query-only) attention.
+  bool query_rows_only_graph = false;
   torch::Tensor pose_token, masked_img_token, masked_ray_map_token, relative_pose_token;
   PatchEmbed patch_embed{nullptr}, patch_embed_ray_map{nullptr};
   torch::nn::ModuleList enc_blocks{nullptr}, enc_blocks_ray_map{nullptr};

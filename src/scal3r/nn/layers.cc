@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "scal3r/util/logging.h"
+
 namespace scal3r {
 namespace nn {
 namespace {
@@ -98,6 +100,22 @@ torch::Tensor AttentionImpl::forward(const torch::Tensor& x, const torch::Tensor
   return proj(MergeHeads(ScaledDotProductAttention(q, k, v)));
 }
 
+torch::Tensor AttentionImpl::ForwardQueryRows(const torch::Tensor& xq, const torch::Tensor& x,
+                                              const torch::Tensor& qpos, const torch::Tensor& pos,
+                                              const RopeOptions* rope) {
+  const int64_t B = x.size(0), N = x.size(1), C = x.size(2), Nq = xq.size(1);
+  const int64_t D = C / num_heads;
+  const torch::Tensor q_out = qkv(xq).reshape({B, Nq, 3, num_heads, D}).permute({2, 0, 3, 1, 4});
+  const torch::Tensor kv_out = qkv(x).reshape({B, N, 3, num_heads, D}).permute({2, 0, 3, 1, 4});
+  torch::Tensor q = q_out[0], k = kv_out[1], v = kv_out[2];
+  if (rope != nullptr && pos.defined()) {
+    SCAL3R_CHECK(!round_qk_to_half) << "query rows of the fp16-rounding encoder attention";
+    q = ApplyRope2d(q, qpos, *rope);
+    k = ApplyRope2d(k, pos, *rope);
+  }
+  return proj(MergeHeads(ScaledDotProductAttention(q, k, v)));
+}
+
 CrossAttentionImpl::CrossAttentionImpl(int64_t dim, int64_t heads) : num_heads(heads) {
   projq = register_module("projq", torch::nn::Linear(dim, dim));
   projk = register_module("projk", torch::nn::Linear(dim, dim));
@@ -156,6 +174,15 @@ torch::Tensor DecoderBlockImpl::forward(const torch::Tensor& x, const torch::Ten
   torch::Tensor out = x + attn(norm1(x), xpos, rope, num_query_only);
   const torch::Tensor y_normed = norm_y(y);
   out = out + cross_attn(norm2(out), y_normed, xpos, ypos, rope, num_excluded_memory);
+  return out + mlp(norm3(out));
+}
+
+torch::Tensor DecoderBlockImpl::ForwardQueryRows(const torch::Tensor& q, const torch::Tensor& x,
+                                                 const torch::Tensor& y, const torch::Tensor& qpos,
+                                                 const torch::Tensor& xpos, const torch::Tensor& ypos,
+                                                 const RopeOptions* rope) {
+  torch::Tensor out = q + attn->ForwardQueryRows(norm1(q), norm1(x), qpos, xpos, rope);
+  out = out + cross_attn(norm2(out), norm_y(y), qpos, ypos, rope, 0);
   return out + mlp(norm3(out));
 }
 

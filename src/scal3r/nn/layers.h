@@ -40,6 +40,10 @@ class AttentionImpl : public torch::nn::Module {
   // The last `num_excluded_keys` tokens are queries only: they are not keys/values of anyone.
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& pos, const RopeOptions* rope,
                         int64_t num_excluded_keys = 0);
+  // The rows of query-only tokens xq [B, Nq, C] alone: they attend to the keys/values of x
+  // [B, N, C] (the other tokens) and not to each other, as in forward() with num_excluded_keys.
+  torch::Tensor ForwardQueryRows(const torch::Tensor& xq, const torch::Tensor& x, const torch::Tensor& qpos,
+                                 const torch::Tensor& pos, const RopeOptions* rope);
   torch::nn::Linear qkv{nullptr}, proj{nullptr};
   int64_t num_heads;
   bool round_qk_to_half;
@@ -81,6 +85,12 @@ class DecoderBlockImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& y, const torch::Tensor& xpos,
                         const torch::Tensor& ypos, const RopeOptions* rope,
                         int64_t num_query_only = 0, int64_t num_excluded_memory = 0);
+  // The query-only rows q [B, K, C] of forward(cat(x, q), y, ...) with num_query_only = K,
+  // computed from the other rows x alone (which they do not change): the same values, and an
+  // autograd graph over the K rows only (training).
+  torch::Tensor ForwardQueryRows(const torch::Tensor& q, const torch::Tensor& x, const torch::Tensor& y,
+                                 const torch::Tensor& qpos, const torch::Tensor& xpos, const torch::Tensor& ypos,
+                                 const RopeOptions* rope);
   torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr}, norm_y{nullptr};
   Attention attn{nullptr};
   CrossAttention cross_attn{nullptr};

@@ -183,6 +183,21 @@ TEST_F(TrainParity, ForwardLossAndGradients) {
   for (const auto& item : trainer.model()->named_parameters()) {
     if (!item.value().requires_grad()) EXPECT_FALSE(item.value().grad().defined()) << item.key();
   }
+  // The trainer's memory bound (a graph over the query rows only) changes no value: the plain
+  // forward gives the same relative poses and gradients.
+  ASSERT_TRUE(trainer.model()->query_rows_only_graph);
+  std::map<std::string, torch::Tensor> split_grads;
+  for (const auto& [name, p] : trainer.trainable()) {
+    split_grads[name] = p.grad().clone();
+    p.mutable_grad() = torch::Tensor();
+  }
+  trainer.model()->query_rows_only_graph = false;
+  const std::vector<ViewPrediction> plain = TrainingForward(trainer.model(), Images());
+  for (int64_t i = 1; i < num_views_; ++i) ExpectNear(plain[i].relative_poses, pred[i].relative_poses, 1e-5, "plain forward");
+  ComputeRelativePoseLoss(Targets(), plain).total.backward();
+  for (const auto& [name, p] : trainer.trainable()) {
+    EXPECT_LE(MaxAbs(p.grad() - split_grads.at(name)), 2e-4 * MaxAbs(split_grads.at(name))) << "plain grad " << name;
+  }
 }
 
 TEST_F(TrainParity, TwoAdamWSteps) {

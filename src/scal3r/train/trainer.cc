@@ -98,6 +98,7 @@ Trainer::Trainer(nn::Cut3rModel model, const OptimizerOptions& options, const Re
     : model_(std::move(model)), options_(options), loss_options_(loss) {
   SCAL3R_THROW_CHECK(options_.Check() && loss_options_.Check()) << "invalid training options";
   trainable_ = SetTrainable(model_);
+  model_->query_rows_only_graph = true;  // the memory bound of the training forward
   std::tie(decay_, no_decay_) = ParameterGroups(trainable_);
   std::map<std::string, torch::Tensor> by_name(trainable_.begin(), trainable_.end());
   std::vector<torch::optim::OptimizerParamGroup> groups;
