@@ -77,6 +77,31 @@ torch::Tensor ChunkedAttention(const torch::Tensor& q, const torch::Tensor& k, c
   return torch::cat(blocks, 2);
 }
 
+// cache ++ (k, v) along the tokens, in the cache's spare capacity when it has some.
+KvPair AppendToCache(const KvPair& cache, const torch::Tensor& k, const torch::Tensor& v) {
+  const int64_t len = cache.k.size(2), n = k.size(2);
+  const bool in_buffer = cache.k_buf.defined() && cache.k.data_ptr() == cache.k_buf.data_ptr() &&
+                         cache.v.data_ptr() == cache.v_buf.data_ptr() && len + n <= cache.k_buf.size(2);
+  KvPair out;
+  if (in_buffer) {
+    out.k_buf = cache.k_buf;
+    out.v_buf = cache.v_buf;
+  } else {
+    const int64_t capacity = std::max<int64_t>(len + n, ((len + n) * 5 / 4 + n - 1) / n * n);
+    std::vector<int64_t> shape = cache.k.sizes().vec();
+    shape[2] = capacity;
+    out.k_buf = torch::empty(shape, cache.k.options());
+    out.v_buf = torch::empty(shape, cache.v.options());
+    out.k_buf.narrow(2, 0, len).copy_(cache.k);
+    out.v_buf.narrow(2, 0, len).copy_(cache.v);
+  }
+  out.k_buf.narrow(2, len, n).copy_(k);
+  out.v_buf.narrow(2, len, n).copy_(v);
+  out.k = out.k_buf.narrow(2, 0, len + n);
+  out.v = out.v_buf.narrow(2, 0, len + n);
+  return out;
+}
+
 int64_t CountIndexed(const std::map<std::string, std::vector<int64_t>>& shapes, const std::string& prefix) {
   std::set<int64_t> ids;
   for (const auto& [key, shape] : shapes) {
@@ -257,10 +282,13 @@ torch::Tensor Stream3rAttentionImpl::forward(const torch::Tensor& x, const torch
     v = v.narrow(2, 0, N - num_query_only);
   }
   if (cache != nullptr && cache->k.defined()) {
-    k = torch::cat({cache->k, k}, 2);
-    v = torch::cat({cache->v, v}, 2);
+    KvPair grown = AppendToCache(*cache, k, v);
+    k = grown.k;
+    v = grown.v;
+    if (updated != nullptr) *updated = std::move(grown);
+  } else if (updated != nullptr) {
+    *updated = {k, v, torch::Tensor(), torch::Tensor()};
   }
-  if (updated != nullptr) *updated = {k, v};
   return proj(MergeHeads(ChunkedAttention(q, k, v)));
 }
 
@@ -298,7 +326,11 @@ int64_t Stream3rCache::Bytes() const {
   int64_t bytes = 0;
   for (const auto* list : {&aggregator, &camera}) {
     for (const KvPair& kv : *list) {
-      if (kv.k.defined()) bytes += static_cast<int64_t>(kv.k.nbytes() + kv.v.nbytes());
+      if (kv.k_buf.defined()) {
+        bytes += static_cast<int64_t>(kv.k_buf.nbytes() + kv.v_buf.nbytes());
+      } else if (kv.k.defined()) {
+        bytes += static_cast<int64_t>(kv.k.nbytes() + kv.v.nbytes());
+      }
     }
   }
   return bytes;

@@ -74,8 +74,13 @@ struct Stream3rConfig {
 };
 
 // Keys [B, H, N, D] (after qk-norm and RoPE) and values of N cached tokens.
+// k and v may be the leading part (along tokens) of larger buffers k_buf / v_buf [B, H, capacity,
+// D]: a frame appended to a cache then writes into the spare capacity instead of copying the whole
+// cache (capacity grows by 25 % when it runs out). Appending never changes the first N tokens, so
+// every view of an earlier cache stays valid; a discarded step's cache may see later writes.
 struct KvPair {
   torch::Tensor k, v;
+  torch::Tensor k_buf, v_buf;
 };
 
 // Attention with optional per-head qk LayerNorm ("q_norm", "k_norm"), 2-D RoPE, a KV cache
@@ -118,7 +123,7 @@ struct Stream3rCache {
   // Anchor frame + the last `window` frames (tokens_per_frame aggregator tokens, one camera-head
   // token per frame); no-op while the cache holds at most window + 1 frames.
   Stream3rCache Trimmed(int64_t window, int64_t tokens_per_frame) const;
-  int64_t Bytes() const;
+  int64_t Bytes() const;  // allocated (buffers with their spare capacity)
 };
 
 class Stream3rAggregatorImpl : public torch::nn::Module {

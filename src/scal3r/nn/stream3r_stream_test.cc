@@ -81,6 +81,37 @@ TEST_F(Stream3rStreamTest, SlidingWindowKeepsAnchorAndLastFrames) {
   EXPECT_TRUE(torch::equal(k.narrow(2, 2 * P, P), keys[5]));
 }
 
+// The causal cache grows in place (spare capacity) without ever changing what earlier frames left:
+// after many frames it is exactly the concatenation of every frame's own keys and values.
+TEST_F(Stream3rStreamTest, CausalCacheGrowsWithoutCopyingOrCorruption) {
+  Stream3rStream stream(loaded_.model);
+  const int64_t P = loaded_.config.TokensPerFrame(images_.size(2), images_.size(3));
+  std::vector<torch::Tensor> keys, values;
+  const int64_t frames = 12;
+  for (int64_t i = 0; i < frames; ++i) {
+    const Stream3rFrameOutput out = stream.Step(Image(i), {});
+    const KvPair& kv = out.cache.aggregator.back();
+    keys.push_back(kv.k.narrow(2, kv.k.size(2) - P, P).clone());
+    values.push_back(kv.v.narrow(2, kv.v.size(2) - P, P).clone());
+    if (i % 3 == 2) {  // a discarded step in between (keyframe-only cache) must leave no trace
+      stream.Discard();
+      keys.pop_back();
+      values.pop_back();
+      continue;
+    }
+    stream.Commit();
+  }
+  const KvPair& kv = stream.cache().aggregator.back();
+  EXPECT_TRUE(torch::equal(kv.k, torch::cat(keys, 2)));
+  EXPECT_TRUE(torch::equal(kv.v, torch::cat(values, 2)));
+  ASSERT_TRUE(kv.k_buf.defined());
+  EXPECT_EQ(kv.k.data_ptr(), kv.k_buf.data_ptr());  // a view of the buffer, not a copy
+  // Spare capacity stays below a quarter of the cache plus one frame.
+  const int64_t cached = kv.k.size(2), capacity = kv.k_buf.size(2);
+  EXPECT_GE(capacity, cached);
+  EXPECT_LE(capacity, cached + cached / 4 + P);
+}
+
 TEST_F(Stream3rStreamTest, BackboneAdapter) {
   Stream3rBackbone backbone(loaded_.model);
   EXPECT_TRUE(backbone.has_relative_pose());
