@@ -451,7 +451,11 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
   if (K > 0) {
     const torch::Tensor query_rows = split ? dec_norm(split_queries) : x.narrow(1, 1 + N, K);
     out.rel_pose_head_in = query_rows + queries;
-    out.rel_pose_raw9 = downstream_head->relative_pose_head(out.rel_pose_head_in);
+    {
+      // The relative-pose head runs in float32 even under (bf16) autocast, as in the reference.
+      c10::impl::ExcludeDispatchKeyGuard no_autocast(c10::autocast_dispatch_keyset);
+      out.rel_pose_raw9 = downstream_head->relative_pose_head(out.rel_pose_head_in.to(torch::kFloat32));
+    }
     out.relative_poses = RelativePosesFromRaw(out.rel_pose_raw9);
   } else {
     out.query_tokens = torch::zeros({B, 0, D}, image.options());
