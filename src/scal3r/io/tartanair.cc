@@ -10,13 +10,10 @@
 
 #include "scal3r/io/npy.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace {
-
-bool EndsWith(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
-}
 
 // Stems of the files in `dir` named <stem><suffix>, sorted.
 std::vector<std::string> Stems(const std::filesystem::path& dir, const std::string& suffix) {

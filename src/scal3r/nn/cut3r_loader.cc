@@ -5,16 +5,10 @@
 
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace nn {
-namespace {
-
-bool StartsWith(const std::string& s, const std::string& prefix) {
-  return s.compare(0, prefix.size(), prefix) == 0;
-}
-
-}  // namespace
 LoadedCut3r LoadCut3r(const Checkpoint& checkpoint, const Cut3rLoadOptions& options) {
   LoadedCut3r loaded;
   if (!options.model_string.empty()) {

@@ -5,6 +5,7 @@
 
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace nn {
@@ -14,10 +15,6 @@ std::string ShapeText(const std::vector<int64_t>& shape) {
   std::string s = "[";
   for (size_t k = 0; k < shape.size(); ++k) s += (k ? ", " : "") + std::to_string(shape[k]);
   return s + "]";
-}
-
-bool StartsWith(const std::string& s, const std::string& prefix) {
-  return s.compare(0, prefix.size(), prefix) == 0;
 }
 
 void CopyInto(const torch::Tensor& param, const TensorView& view) {

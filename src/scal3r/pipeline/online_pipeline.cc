@@ -8,7 +8,6 @@
 #include "scal3r/util/process_stats.h"
 
 namespace scal3r {
-namespace {
 
 Rigid3d RigidFromTensor(const torch::Tensor& T) {  // [4, 4]
   const torch::Tensor t = T.to(torch::kFloat64).contiguous().cpu();
@@ -18,8 +17,6 @@ Rigid3d RigidFromTensor(const torch::Tensor& T) {  // [4, 4]
   }
   return Rigid3d::FromMatrix(m);
 }
-
-}  // namespace
 
 bool OnlinePipelineOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(subsample, 1);

@@ -24,6 +24,9 @@
 
 namespace scal3r {
 
+// A [4, 4] pose tensor (any float dtype or device) as a Rigid3d.
+Rigid3d RigidFromTensor(const torch::Tensor& T);
+
 struct OnlinePipelineOptions {
   ReferenceBufferOptions buffer;
   KeyframeSelectorOptions keyframes;

@@ -26,20 +26,6 @@ struct KeyframePoints {
   std::vector<std::array<uint8_t, 3>> colors;
 };
 
-Rigid3d RigidFromMatrixTensor(const torch::Tensor& T) {  // [4, 4]
-  if (!T.defined()) return Rigid3d();
-  const torch::Tensor t = T.to(torch::kFloat64).contiguous().cpu();
-  Eigen::Matrix4d m;
-  for (int r = 0; r < 4; ++r) {
-    for (int c = 0; c < 4; ++c) m(r, c) = t[r][c].item<double>();
-  }
-  Eigen::Matrix3d R = m.topLeftCorner<3, 3>();
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(R, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  R = svd.matrixU() * svd.matrixV().transpose();
-  m.topLeftCorner<3, 3>() = R;
-  return Rigid3d::FromMatrix(m);
-}
-
 }  // namespace
 
 std::string ResolveBackbone(const ReconstructionOptions& o) {
@@ -259,7 +245,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
       is_overlap.push_back(copy == 1);
       frame_of_view.push_back(frame->index);
       stamp_of_view.push_back(stamp);
-      absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromMatrixTensor(r.frame.world_from_cam[0]) : Rigid3d());
+      absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
       if (r.keyframe.is_keyframe) {
         KeyframePoints kp;

@@ -7,15 +7,11 @@
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace train {
 namespace {
-
-bool StartsWith(const std::string& s, const std::string& p) { return s.compare(0, p.size(), p) == 0; }
-bool EndsWith(const std::string& s, const std::string& p) {
-  return s.size() >= p.size() && s.compare(s.size() - p.size(), p.size(), p) == 0;
-}
 
 std::string StateKey(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
 
