@@ -12,6 +12,9 @@ find_package(Ceres 2.1 REQUIRED)
 find_package(OpenMP REQUIRED)  # faiss links OpenMP::OpenMP_CXX
 find_package(faiss REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)
+# Offscreen rendering (render/): GLVND's libOpenGL + libEGL (Debian libopengl-dev, libegl-dev).
+set(OpenGL_GL_PREFERENCE GLVND)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

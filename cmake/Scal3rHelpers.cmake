@@ -40,6 +40,8 @@ function(scal3r_add_test)
   target_link_libraries(${target} PRIVATE ${ARG_DEPS} scal3r::testing GTest::gmock GTest::gtest_main)
   scal3r_target_flags(${target})
   add_test(NAME ${ARG_MODULE}/${ARG_NAME} COMMAND ${target})
+  # A test binary that skipped a case (GTEST_SKIP, e.g. without ../shared) is reported as skipped.
+  set_tests_properties(${ARG_MODULE}/${ARG_NAME} PROPERTIES SKIP_REGULAR_EXPRESSION "\\[  SKIPPED \\]")
   if(ARG_LABELS)
     set_tests_properties(${ARG_MODULE}/${ARG_NAME} PROPERTIES LABELS "${ARG_LABELS}")
   endif()

@@ -22,6 +22,10 @@ packages=(
   libtorch-dev libopenblas0-pthread
   # place recognition and images
   libfaiss-dev libopencv-dev
+  # offscreen rendering of synthetic worlds (scal3r synth): EGL surfaceless on Mesa's llvmpipe
+  libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libgl-dev
+  # photographic textures for synthetic worlds, read at run time (optional; see docs/synth.md)
+  mate-backgrounds
 )
 
 missing=()

@@ -16,6 +16,7 @@
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/exe/bench_loop.h"
 #include "scal3r/exe/bench_pgo.h"
+#include "scal3r/exe/bench_synth.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
@@ -200,7 +201,14 @@ int RunBench(int argc, char** argv) {
   train_cmd->add_option("--threads", train_options.threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   train_cmd->add_option("--device", train_options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   train_cmd->add_option("--json", train_options.json, "Write the figures as JSON");
+  BenchSynthOptions synth_options;
+  CLI::App* synth = app.add_subcommand("synth", "Offscreen rendering of the synthetic worlds (frames/s per size)");
+  synth->add_option("--worlds", synth_options.worlds, "Comma-separated: indoor, outdoor")->capture_default_str();
+  synth->add_option("--sizes", synth_options.sizes, "Comma-separated WxH")->capture_default_str();
+  synth->add_option("--frames", synth_options.frames, "Frames per case (0: 300 small, 60 large)");
+  synth->add_option("--json", synth_options.json, "Write the figures as JSON");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  if (synth->parsed()) return RunGuarded([&] { return BenchSynth(synth_options); });
   if (loop->parsed()) return RunGuarded([&] { return BenchLoop(loop_options); });
   if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });

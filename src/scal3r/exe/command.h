@@ -22,6 +22,7 @@ int RunTrain(int argc, char** argv);
 int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
+int RunSynth(int argc, char** argv);
 
 // Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line
 // "error: ..." message, any other exception -> 1.

@@ -25,7 +25,7 @@ int RunRun(int argc, char** argv) {
                  "(explicit flags override them)")
       ->check(CLI::IsMember({"default", "tum", "scannet", "sintel", "vkitti", "kitti"}))
       ->capture_default_str();
-  app.add_option("--input", o.input, "Image folder (sorted by name) or video file")->required();
+  app.add_option("--input", o.input, "Image folder (sorted by name), video file, or synth:indoor|outdoor?seed=S&frames=N&... (rendered on the fly)")->required();
   app.add_option("--weights", o.weights, "Scal3R-CUT3R / Scal3R-STream3R (or plain CUT3R / STream3R) checkpoint: "
                  ".pth, .pt or .safetensors")->required();
   app.add_option("--backbone", o.backbone, "cut3r, stream3r, or auto (from the checkpoint's keys)")

@@ -23,8 +23,9 @@ const std::vector<Command>& Commands() {
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
+      {"synth", &scal3r::RunSynth, "Render a synthetic sequence with exact ground truth (offscreen)"},
       {"train", &scal3r::RunTrain, "Train the relative-pose tokens on TartanAir"},
-      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train"},
+      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth"},
   };
   return commands;
 }

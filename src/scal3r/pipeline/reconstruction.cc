@@ -13,6 +13,7 @@
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/stream3r_loader.h"
+#include "scal3r/render/synth.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
@@ -138,6 +139,16 @@ bool ReconstructionOptions::Check() const {
   return frames.Check() && pipeline.Check();
 }
 
+std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& o) {
+  const std::string input = o.input.string();
+  if (!render::IsSynthSpec(input)) return FrameSource::Open(o.input, o.frames);
+  std::shared_ptr<render::SynthSequence> sequence;
+  auto source = render::OpenSynthFrameSource(input, o.frames, &sequence);
+  render::WriteSynthGroundTruth(*sequence, o.out);
+  WriteFileAtomically(o.out / "groundtruth.tum", FormatTumTrajectory(sequence->GroundTruth()));
+  return source;
+}
+
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                                         const std::function<void(int64_t, int64_t)>& progress) {
   SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
@@ -151,7 +162,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
     SCAL3R_THROW_CHECK(size == 512 || size == 224) << "--size must be 512 or 224 for CUT3R (got " << size << ")";
   }
   const Timer total;
-  auto source = FrameSource::Open(o.input, o.frames);
+  auto source = OpenReconstructionInput(o);
   const torch::Device device(o.device);
   std::shared_ptr<nn::Backbone> backbone;
   std::string model_string;

@@ -15,7 +15,9 @@
 namespace scal3r {
 
 struct ReconstructionOptions {
-  std::filesystem::path input;    // image folder or video file
+  // Image folder, video file, or a `synth:` spec (render/synth.h: frames rendered on the fly, the
+  // ground truth written into `out` as groundtruth.tum, intrinsics.txt, revisits.txt, world.json).
+  std::filesystem::path input;
   std::filesystem::path weights;  // Scal3R-CUT3R / CUT3R / Scal3R-STream3R / STream3R checkpoint
   std::string backbone = "auto";  // auto (from the checkpoint), cut3r, stream3r
   std::filesystem::path model_config;  // STream3R: config.json (default: next to the weights)
@@ -63,6 +65,9 @@ void ApplyReconstructionPreset(const std::string& name, const std::string& backb
 // "cut3r" or "stream3r": options.backbone, or (auto) what the checkpoint holds. Throws for a
 // missing or unreadable file.
 std::string ResolveBackbone(const ReconstructionOptions& options);
+
+// The frames of options.input (folder, video or synth: spec; see ReconstructionOptions::input).
+std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& options);
 
 // Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
 // differently sized frames), leaving what was written valid.
