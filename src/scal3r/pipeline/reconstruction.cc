@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <array>
 #include <fstream>
+#include <set>
 
 #include <nlohmann/json.hpp>
 
@@ -149,48 +150,237 @@ std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions
   return source;
 }
 
-ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
-                                        const std::function<void(int64_t, int64_t)>& progress) {
-  SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
-  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
-  const std::string backbone_name = ResolveBackbone(o);
-  const bool is_stream3r = backbone_name == "stream3r";
-  const int size = o.size > 0 ? o.size : (is_stream3r ? 518 : 512);
-  if (is_stream3r) {
-    SCAL3R_THROW_CHECK(size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << size << ")";
-  } else {
-    SCAL3R_THROW_CHECK(size == 512 || size == 224) << "--size must be 512 or 224 for CUT3R (got " << size << ")";
-  }
-  const Timer total;
-  auto source = OpenReconstructionInput(o);
-  const torch::Device device(o.device);
+namespace {
+
+// The backbone of a run, built from the checkpoint alone.
+struct RunBackbone {
+  std::string name;  // cut3r or stream3r
   std::shared_ptr<nn::Backbone> backbone;
   std::string model_string;
+  int size = 0;  // preprocessing size (long side)
+};
+
+RunBackbone LoadRunBackbone(const ReconstructionOptions& o, const torch::Device& device) {
+  RunBackbone b;
+  b.name = ResolveBackbone(o);
+  const bool is_stream3r = b.name == "stream3r";
+  b.size = o.size > 0 ? o.size : (is_stream3r ? 518 : 512);
   if (is_stream3r) {
+    SCAL3R_THROW_CHECK(b.size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << b.size << ")";
     nn::Stream3rLoadOptions load;
     load.device = device;
     load.config_json = o.model_config;
     nn::LoadedStream3r model = nn::LoadStream3r(o.weights, load);
     nn::Stream3rStreamOptions stream;
     stream.window = o.cache_window;
-    backbone = std::make_shared<nn::Stream3rBackbone>(model.model, stream);
-    model_string = "STream3R(embed_dim=" + std::to_string(model.config.embed_dim) +
-                   ", depth=" + std::to_string(model.config.depth) +
-                   ", use_rel_pose_prompt=" + (model.config.rel_pose ? "True" : "False") + ")";
+    b.backbone = std::make_shared<nn::Stream3rBackbone>(model.model, stream);
+    b.model_string = "STream3R(embed_dim=" + std::to_string(model.config.embed_dim) +
+                     ", depth=" + std::to_string(model.config.depth) +
+                     ", use_rel_pose_prompt=" + (model.config.rel_pose ? "True" : "False") + ")";
   } else {
+    SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
     nn::Cut3rLoadOptions load;
     load.device = device;
     nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
-    backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
-    model_string = model.model_string;
+    b.backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
+    b.model_string = model.model_string;
   }
+  return b;
+}
+
+// Source frames -> the backbone's input: its preprocessing, one size for every frame, the
+// timestamp (TUM-style numeric file names carry it, else the frame index).
+class FramePreprocessor {
+ public:
+  FramePreprocessor(bool stream3r, int size, bool crop, const torch::Device& device)
+      : stream3r_(stream3r), size_(size), crop_(crop), device_(device) {}
+
+  struct Input {
+    PreprocessedImage pre;
+    torch::Tensor image;  // [1, 3, H, W] normalised
+    double stamp = 0;
+  };
+  Input Prepare(const SourceFrame& frame) {
+    Input in;
+    in.pre = stream3r_ ? PreprocessLikeStream3r(frame.image, size_, crop_) : PreprocessLikeCut3r(frame.image, size_);
+    if (width_ < 0) {
+      width_ = in.pre.image.width;
+      height_ = in.pre.image.height;
+      first_name_ = frame.name;
+    }
+    SCAL3R_THROW_CHECK(in.pre.image.width == width_ && in.pre.image.height == height_)
+        << frame.name << ": preprocessed to " << in.pre.image.width << "x" << in.pre.image.height << ", but "
+        << first_name_ << " gave " << width_ << "x" << height_ << " (frames must share one size)";
+    const std::vector<float> planes = NormalizeToPlanes(in.pre.image);
+    in.image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, height_, width_}).clone().to(device_);
+    in.stamp = static_cast<double>(frame.index);
+    const std::string stem = std::filesystem::path(frame.name).stem().string();
+    char* end = nullptr;
+    const double parsed = std::strtod(stem.c_str(), &end);
+    if (!stem.empty() && end != nullptr && *end == '\0' && std::isfinite(parsed)) {
+      in.stamp = parsed;
+    } else {
+      stamps_from_names_ = false;
+    }
+    return in;
+  }
+  bool stamps_from_names() const { return stamps_from_names_; }
+  int width() const { return width_; }
+  int height() const { return height_; }
+
+ private:
+  bool stream3r_;
+  int size_;
+  bool crop_;
+  torch::Device device_;
+  int width_ = -1, height_ = -1;
+  std::string first_name_;
+  bool stamps_from_names_ = true;
+};
+
+// The run folder: trajectory.tum and keyframes.txt grow per view (a crash leaves valid partial
+// results), keyframe point clouds and per-frame maps are collected or written, and Finish()
+// replaces everything atomically by the final versions and writes run.json.
+class RunOutputWriter {
+ public:
+  explicit RunOutputWriter(const ReconstructionOptions& o) : o_(o) {
+    std::filesystem::create_directories(o.out);
+    partial_trajectory_.open(o.out / "trajectory.tum", std::ios::trunc);
+    partial_keyframes_.open(o.out / "keyframes.txt", std::ios::trunc);
+    SCAL3R_THROW_CHECK(partial_trajectory_.good() && partial_keyframes_.good())
+        << o.out.string() << ": cannot write the outputs";
+  }
+
+  void AddView(const ViewResult& r, const SourceFrame& frame, const FramePreprocessor::Input& in, bool overlap) {
+    is_overlap_.push_back(overlap);
+    frame_of_view_.push_back(frame.index);
+    stamp_of_view_.push_back(in.stamp);
+    const int width = in.pre.image.width, height = in.pre.image.height;
+    if (r.keyframe.is_keyframe) {
+      KeyframePoints kp;
+      kp.view = r.view;
+      const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
+      const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
+      const float* P = pts.data_ptr<float>();
+      const float* C = conf.data_ptr<float>();
+      for (int y = 0; y < height; y += o_.point_subsample) {
+        for (int x = 0; x < width; x += o_.point_subsample) {
+          const size_t i = static_cast<size_t>(y) * width + x;
+          if (!(C[i] > o_.point_confidence)) continue;
+          kp.points.emplace_back(P[3 * i], P[3 * i + 1], P[3 * i + 2]);
+          kp.colors.push_back({in.pre.image.at(x, y, 0), in.pre.image.at(x, y, 1), in.pre.image.at(x, y, 2)});
+        }
+      }
+      clouds_.push_back(std::move(kp));
+      partial_keyframes_ << r.view << "\n" << std::flush;
+    }
+    if (!overlap && o_.save_maps) {
+      // Depth (z of the self point map) and confidence, full resolution.
+      std::filesystem::create_directories(o_.out / "maps");
+      const torch::Tensor depth = r.frame.points_cam[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
+      const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
+      const std::string stem = std::filesystem::path(frame.name).stem().string();
+      const std::vector<int64_t> hw = {height, width};
+      WriteNpy(o_.out / "maps" / (stem + "_depth.npy"), hw,
+               std::vector<float>(depth.data_ptr<float>(), depth.data_ptr<float>() + depth.numel()));
+      WriteNpy(o_.out / "maps" / (stem + "_conf.npy"), hw,
+               std::vector<float>(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel()));
+    }
+    if (!overlap) partial_trajectory_ << FormatTumLine(in.stamp, r.world_from_cam.ToMatrix()) << std::flush;
+    timings_.push_back({{"view", r.view}, {"frame", frame.index}, {"forward_s", r.forward_s},
+                        {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
+                        {"keyframe", r.keyframe.is_keyframe}});
+  }
+
+  // `poses` has one pose per view; `frame_hw` the preprocessed size.
+  void Finish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes, bool stamps_from_names,
+              const nlohmann::ordered_json& options, std::array<int, 2> frame_hw, ReconstructionSummary* summary) {
+    partial_trajectory_.close();
+    partial_keyframes_.close();
+    Trajectory trajectory;
+    for (size_t v = 0; v < poses.size(); ++v) {
+      if (is_overlap_[v]) continue;
+      trajectory.timestamps_s.push_back(stamps_from_names ? stamp_of_view_[v] : static_cast<double>(frame_of_view_[v]));
+      trajectory.world_from_cam.push_back(poses[v].ToMatrix());
+    }
+    WriteTumTrajectory(o_.out / "trajectory.tum", trajectory);
+    if (o_.kitti_trajectory) WriteKittiTrajectory(o_.out / "trajectory.kitti", trajectory);
+    std::string keyframe_lines;
+    for (const frame_t k : keyframes) keyframe_lines += std::to_string(k) + "\n";
+    WriteFileAtomically(o_.out / "keyframes.txt", keyframe_lines);
+    std::vector<ColoredPoint> cloud;
+    for (const KeyframePoints& kp : clouds_) {
+      const Rigid3d& world_from_cam = poses[static_cast<size_t>(kp.view)];
+      for (size_t i = 0; i < kp.points.size(); ++i) {
+        ColoredPoint p;
+        p.position = (world_from_cam * kp.points[i].cast<double>()).cast<float>();
+        p.r = kp.colors[i][0];
+        p.g = kp.colors[i][1];
+        p.b = kp.colors[i][2];
+        cloud.push_back(p);
+      }
+    }
+    WritePly(o_.out / "points.ply", cloud);
+    summary->points = static_cast<int64_t>(cloud.size());
+    summary->keyframes = static_cast<int64_t>(keyframes.size());
+    nlohmann::ordered_json report;
+    report["options"] = options;
+    report["summary"] = {{"frames", summary->frames}, {"views", summary->views}, {"keyframes", summary->keyframes},
+                         {"loops", summary->loops}, {"points", summary->points}, {"seconds", summary->seconds},
+                         {"fps", static_cast<double>(summary->frames) / summary->seconds},
+                         {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
+                         {"frame_hw", frame_hw}};
+    report["frames"] = timings_;
+    WriteFileAtomically(o_.out / "run.json", report.dump(2) + "\n");
+  }
+
+ private:
+  const ReconstructionOptions& o_;
+  std::ofstream partial_trajectory_, partial_keyframes_;
+  std::vector<bool> is_overlap_;        // per view
+  std::vector<int64_t> frame_of_view_;  // source index per view
+  std::vector<double> stamp_of_view_;
+  std::vector<KeyframePoints> clouds_;
+  nlohmann::ordered_json timings_ = nlohmann::ordered_json::array();
+};
+
+nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBackbone& b, bool relative_pose,
+                                     bool loop_closure) {
+  const char* gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOn    ? "on"
+                     : o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off"
+                                                                            : "auto";
+  return {{"input", o.input.string()}, {"weights", o.weights.string()},
+          {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
+          {"backbone", b.name}, {"size", b.size}, {"crop", o.crop},
+          {"cache_window", o.cache_window}, {"kf_gate", gate}, {"frame_interval", o.frames.frame_interval},
+          {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
+          {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
+          {"loop_closure", loop_closure},
+          {"kf_window", o.pipeline.buffer.kf_window},
+          {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
+          {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
+          {"num_init_frames", o.pipeline.keyframes.num_init_frames},
+          {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
+          {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", b.model_string}};
+}
+
+}  // namespace
+
+ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
+                                        const std::function<void(int64_t, int64_t)>& progress) {
+  SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  const Timer total;
+  const torch::Device device(o.device);
+  const RunBackbone b = LoadRunBackbone(o, device);
+  auto source = OpenReconstructionInput(o);
   bool relative_pose = o.relative_pose;
-  if (!backbone->has_relative_pose() && relative_pose) {
+  if (!b.backbone->has_relative_pose() && relative_pose) {
     spdlog::warn("{}: a {} checkpoint without relative-pose queries; using its absolute poses",
-                 o.weights.string(), backbone_name);
+                 o.weights.string(), b.name);
     relative_pose = false;
   }
-  SCAL3R_THROW_CHECK(relative_pose || backbone->has_absolute_pose())
+  SCAL3R_THROW_CHECK(relative_pose || b.backbone->has_absolute_pose())
       << o.weights.string() << ": the model has neither relative-pose queries nor a pose head";
   OnlinePipelineOptions pipeline_options = o.pipeline;
   nn::LoopDescriptorModel loop_model(nullptr);
@@ -203,157 +393,35 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   const int64_t expected_frames = source->size_hint();
   int64_t expected_views = expected_frames;
   if (o.reset_interval > 0) expected_views += expected_frames / o.reset_interval;
-  OnlinePipeline pipeline(backbone, pipeline_options, expected_views, loop_model);
-
-  std::filesystem::create_directories(o.out);
-  std::ofstream partial_trajectory(o.out / "trajectory.tum", std::ios::trunc);
-  std::ofstream partial_keyframes(o.out / "keyframes.txt", std::ios::trunc);
-  SCAL3R_THROW_CHECK(partial_trajectory.good() && partial_keyframes.good())
-      << o.out.string() << ": cannot write the outputs";
+  OnlinePipeline pipeline(b.backbone, pipeline_options, expected_views, loop_model);
+  FramePreprocessor preprocessor(b.name == "stream3r", b.size, o.crop, device);
+  RunOutputWriter writer(o);
 
   ReconstructionSummary summary;
-  std::vector<bool> is_overlap;        // per view
-  std::vector<int64_t> frame_of_view;  // source index per view
-  std::vector<double> stamp_of_view;   // timestamp per view (file stem if numeric, else index)
-  bool stamps_from_names = true;
-  std::vector<Rigid3d> absolute;       // CUT3R poses per view
-  std::vector<KeyframePoints> clouds;
-  nlohmann::ordered_json timings = nlohmann::ordered_json::array();
-  int first_width = -1, first_height = -1;
-  std::string first_name;
+  std::vector<Rigid3d> absolute;  // the backbone's own poses per view
   while (auto frame = source->Next()) {
-    const PreprocessedImage pre =
-        is_stream3r ? PreprocessLikeStream3r(frame->image, size, o.crop) : PreprocessLikeCut3r(frame->image, size);
-    if (first_width < 0) {
-      first_width = pre.image.width;
-      first_height = pre.image.height;
-      first_name = frame->name;
-    }
-    SCAL3R_THROW_CHECK(pre.image.width == first_width && pre.image.height == first_height)
-        << frame->name << ": preprocessed to " << pre.image.width << "x" << pre.image.height << ", but "
-        << first_name << " gave " << first_width << "x" << first_height << " (frames must share one size)";
-    const std::vector<float> planes = NormalizeToPlanes(pre.image);
-    const torch::Tensor image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, first_height, first_width})
-                                    .clone()
-                                    .to(device);
-    // TUM-style file names ("1311868164.363181.png") carry the timestamp.
-    double stamp = static_cast<double>(frame->index);
-    {
-      const std::string stem = std::filesystem::path(frame->name).stem().string();
-      char* end = nullptr;
-      const double parsed = std::strtod(stem.c_str(), &end);
-      if (!stem.empty() && end != nullptr && *end == '\0' && std::isfinite(parsed)) {
-        stamp = parsed;
-      } else {
-        stamps_from_names = false;
-      }
-    }
+    const FramePreprocessor::Input in = preprocessor.Prepare(*frame);
     const bool reset = o.reset_interval > 0 && (summary.frames + 1) % o.reset_interval == 0;
     ++summary.frames;
     // A reset view is followed by an overlap view (the same image, reset off).
     for (int copy = 0; copy < (reset ? 2 : 1); ++copy) {
-      const ViewResult r = pipeline.ProcessView(image, reset && copy == 0, true);
-      is_overlap.push_back(copy == 1);
-      frame_of_view.push_back(frame->index);
-      stamp_of_view.push_back(stamp);
+      const ViewResult r = pipeline.ProcessView(in.image, reset && copy == 0, true);
       absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
-      if (r.keyframe.is_keyframe) {
-        KeyframePoints kp;
-        kp.view = r.view;
-        const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
-        const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
-        const float* P = pts.data_ptr<float>();
-        const float* C = conf.data_ptr<float>();
-        for (int y = 0; y < first_height; y += o.point_subsample) {
-          for (int x = 0; x < first_width; x += o.point_subsample) {
-            const size_t i = static_cast<size_t>(y) * first_width + x;
-            if (!(C[i] > o.point_confidence)) continue;
-            kp.points.emplace_back(P[3 * i], P[3 * i + 1], P[3 * i + 2]);
-            kp.colors.push_back({pre.image.at(x, y, 0), pre.image.at(x, y, 1), pre.image.at(x, y, 2)});
-          }
-        }
-        clouds.push_back(std::move(kp));
-        partial_keyframes << r.view << "\n" << std::flush;
-      }
-      if (!is_overlap.back() && o.save_maps) {
-        // Depth (z of the self point map) and confidence, full resolution.
-        std::filesystem::create_directories(o.out / "maps");
-        const torch::Tensor depth = r.frame.points_cam[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
-        const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
-        const std::string stem = std::filesystem::path(frame->name).stem().string();
-        const std::vector<int64_t> hw = {first_height, first_width};
-        WriteNpy(o.out / "maps" / (stem + "_depth.npy"), hw,
-                 std::vector<float>(depth.data_ptr<float>(), depth.data_ptr<float>() + depth.numel()));
-        WriteNpy(o.out / "maps" / (stem + "_conf.npy"), hw,
-                 std::vector<float>(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel()));
-      }
-      if (!is_overlap.back()) {
-        partial_trajectory << FormatTumLine(stamp, r.world_from_cam.ToMatrix()) << std::flush;
-      }
-      timings.push_back({{"view", r.view}, {"frame", frame->index}, {"forward_s", r.forward_s},
-                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
-                         {"keyframe", r.keyframe.is_keyframe}});
+      writer.AddView(r, *frame, in, copy == 1);
       ++summary.views;
     }
     if (progress) progress(summary.frames, expected_frames);
   }
-  partial_trajectory.close();
-  partial_keyframes.close();
   SCAL3R_THROW_CHECK(summary.frames > 0) << o.input.string() << ": no frames";
 
-  // Final poses: the optimised graph, the chain (PGO off) or CUT3R's own poses.
+  // Final poses: the optimised graph, the chain (PGO off) or the backbone's own poses.
   std::vector<Rigid3d> poses = pipeline.Finalize();
   if (!relative_pose) poses = absolute;
-  Trajectory trajectory;
-  for (size_t v = 0; v < poses.size(); ++v) {
-    if (is_overlap[v]) continue;
-    trajectory.timestamps_s.push_back(stamps_from_names ? stamp_of_view[v] : static_cast<double>(frame_of_view[v]));
-    trajectory.world_from_cam.push_back(poses[v].ToMatrix());
-  }
-  WriteTumTrajectory(o.out / "trajectory.tum", trajectory);
-  if (o.kitti_trajectory) WriteKittiTrajectory(o.out / "trajectory.kitti", trajectory);
-  std::string keyframes;
-  for (const frame_t k : pipeline.keyframes()) keyframes += std::to_string(k) + "\n";
-  WriteFileAtomically(o.out / "keyframes.txt", keyframes);
-  std::vector<ColoredPoint> cloud;
-  for (const KeyframePoints& kp : clouds) {
-    const Rigid3d& world_from_cam = poses[static_cast<size_t>(kp.view)];
-    for (size_t i = 0; i < kp.points.size(); ++i) {
-      ColoredPoint p;
-      p.position = (world_from_cam * kp.points[i].cast<double>()).cast<float>();
-      p.r = kp.colors[i][0];
-      p.g = kp.colors[i][1];
-      p.b = kp.colors[i][2];
-      cloud.push_back(p);
-    }
-  }
-  WritePly(o.out / "points.ply", cloud);
-  summary.points = static_cast<int64_t>(cloud.size());
-  summary.keyframes = static_cast<int64_t>(pipeline.keyframes().size());
   summary.seconds = total.ElapsedSeconds();
-
-  nlohmann::ordered_json report;
-  report["options"] = {{"input", o.input.string()}, {"weights", o.weights.string()},
-                       {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
-                       {"backbone", backbone_name}, {"size", size}, {"crop", o.crop},
-                       {"cache_window", o.cache_window}, {"kf_gate", o.pipeline.gate == OnlinePipelineOptions::Gate::kOn ? "on" : o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off" : "auto"}, {"frame_interval", o.frames.frame_interval},
-                       {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
-                       {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
-                       {"loop_closure", pipeline_options.enable_loop_closure},
-                       {"kf_window", o.pipeline.buffer.kf_window},
-                       {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
-                       {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
-                       {"num_init_frames", o.pipeline.keyframes.num_init_frames},
-                       {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
-                       {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", model_string}};
-  report["summary"] = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
-                       {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds},
-                       {"fps", static_cast<double>(summary.frames) / summary.seconds},
-                       {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
-                       {"frame_hw", {first_height, first_width}}};
-  report["frames"] = timings;
-  WriteFileAtomically(o.out / "run.json", report.dump(2) + "\n");
+  writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
+                OptionsReport(o, b, relative_pose, pipeline_options.enable_loop_closure),
+                {preprocessor.height(), preprocessor.width()}, &summary);
   return summary;
 }
 
