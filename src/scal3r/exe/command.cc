@@ -1,10 +1,32 @@
 #include "scal3r/exe/command.h"
 
+#include <unistd.h>
+
+#include <cstdio>
+#include <utility>
+
 #include <exception>
 
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
+
+ProgressLine::ProgressLine(std::string what, int every)
+    : what_(std::move(what)), every_(every < 1 ? 1 : every), tty_(::isatty(2) != 0),
+      start_(std::chrono::steady_clock::now()) {}
+
+void ProgressLine::Update(int64_t done, int64_t total) {
+  ++updates_;
+  const bool last = total > 0 && done >= total;
+  if (!tty_ && !last && updates_ % every_ != 0) return;
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  const double rate = s > 0 ? static_cast<double>(done) / s : 0.0;
+  char eta[32] = "?";
+  if (total > 0 && rate > 0) std::snprintf(eta, sizeof(eta), "%.0f s", static_cast<double>(total - done) / rate);
+  std::fprintf(stderr, "%s[%s] %lld/%lld  %.2f frames/s  ETA %s%s", tty_ ? "\r" : "", what_.c_str(),
+               static_cast<long long>(done), static_cast<long long>(total), rate, eta, tty_ && !last ? "   " : "\n");
+  std::fflush(stderr);
+}
 
 int RunGuarded(const std::function<int()>& body) {
   try {

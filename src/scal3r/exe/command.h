@@ -3,6 +3,8 @@
 // 0 success, 2 bad input or usage, 1 internal failure.
 #pragma once
 
+#include <chrono>
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <string>
@@ -23,6 +25,21 @@ int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
 int RunSynth(int argc, char** argv);
+
+// Progress of long work on stderr: "[what] done/total  rate frames/s  ETA s". On a terminal one line
+// is rewritten in place; otherwise a line is printed every `every` updates and at the end.
+class ProgressLine {
+ public:
+  explicit ProgressLine(std::string what, int every = 1);
+  void Update(int64_t done, int64_t total);
+
+ private:
+  std::string what_;
+  int every_;
+  bool tty_;
+  int64_t updates_ = 0;
+  std::chrono::steady_clock::time_point start_;
+};
 
 // Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line
 // "error: ..." message, any other exception -> 1.

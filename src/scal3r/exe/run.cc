@@ -67,7 +67,6 @@ int RunRun(int argc, char** argv) {
   app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
       ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
-  const bool tty = ::isatty(STDERR_FILENO) != 0;
   return RunGuarded([&] {
     // The preset of the backbone first, then the flags given on the command line over it.
     o.backbone = ResolveBackbone(o);
@@ -82,15 +81,9 @@ int RunRun(int argc, char** argv) {
     o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
                                    : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
     torch::set_num_threads(threads);
-    const ReconstructionSummary s = RunReconstruction(o, [&](int64_t done, int64_t total) {
-      if (tty) {
-        std::fprintf(stderr, "\r[scal3r run] frame %lld/%lld", static_cast<long long>(done), static_cast<long long>(total));
-      } else {
-        std::fprintf(stderr, "[scal3r run] frame %lld/%lld\n", static_cast<long long>(done), static_cast<long long>(total));
-      }
-      std::fflush(stderr);
-    });
-    if (tty) std::fprintf(stderr, "\n");
+    ProgressLine progress("scal3r run");
+    const ReconstructionSummary s =
+        RunReconstruction(o, [&](int64_t done, int64_t total) { progress.Update(done, total); });
     std::printf("scal3r run: %lld frames (%lld views), %lld keyframes, %lld loops, %lld points, %.1f s (%.2f fps)\n"
                 "  outputs in %s: trajectory.tum, keyframes.txt, points.ply, run.json\n",
                 static_cast<long long>(s.frames), static_cast<long long>(s.views), static_cast<long long>(s.keyframes),

@@ -16,16 +16,6 @@
 
 namespace scal3r {
 
-// "done/total, rate, ETA" on one stderr line.
-void PrintProgress(const char* what, int64_t done, int64_t total, const Timer& timer) {
-  const double s = timer.ElapsedSeconds();
-  const double rate = s > 0 ? static_cast<double>(done) / s : 0.0;
-  const double eta = rate > 0 ? static_cast<double>(total - done) / rate : 0.0;
-  std::fprintf(stderr, "\r[%s] %lld/%lld  %.1f frames/s  ETA %.0f s   ", what, static_cast<long long>(done),
-               static_cast<long long>(total), rate, eta);
-  if (done == total) std::fprintf(stderr, "\n");
-}
-
 int RunSynth(int argc, char** argv) {
   CLI::App app("Render a synthetic sequence (RGB, metric depth, intrinsics, poses, revisits) offscreen.",
                "scal3r synth");
@@ -78,9 +68,8 @@ int RunSynth(int argc, char** argv) {
       o.world.photo_textures = !procedural;
     }
     const Timer timer;
-    render::WriteSynthDataset(o, out, [&](int64_t done, int64_t total) {
-      if (done == total || done % 10 == 0) PrintProgress("scal3r synth", done, total, timer);
-    });
+    ProgressLine progress("scal3r synth", 50);
+    render::WriteSynthDataset(o, out, [&](int64_t done, int64_t total) { progress.Update(done, total); });
     std::printf("wrote %lld frames of %dx%d (%s world, seed %llu, %s layout) to %s in %.1f s\n",
                 static_cast<long long>(o.path.frames), o.width, o.height, o.world.kind.c_str(),
                 static_cast<unsigned long long>(o.world.seed), o.layout.c_str(), out.c_str(), timer.ElapsedSeconds());

@@ -74,6 +74,8 @@ TEST_F(SynthCliTest, StreamedIntoRunAndScored) {
   auto r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=2&frames=8&size=64x48", "--weights", weights.string(),
                                "--size", "224", "--out", out.string(), "--threads", "2"}, dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("[scal3r run] 8/8"), std::string::npos) << r.err;  // progress: done/total, rate, ETA
+  EXPECT_NE(r.err.find("frames/s  ETA"), std::string::npos) << r.err;
   EXPECT_EQ(CountLines(out / "trajectory.tum"), 8);
   EXPECT_EQ(CountLines(out / "groundtruth.tum"), 8);
   EXPECT_TRUE(std::filesystem::is_regular_file(out / "world.json"));
