@@ -15,6 +15,14 @@ find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)
 # Offscreen rendering (render/): GLVND's libOpenGL + libEGL (Debian libopengl-dev, libegl-dev).
 set(OpenGL_GL_PREFERENCE GLVND)
 find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+# Furniture meshes of Sweet Home 3D catalogues (render/furniture.h): zip archives of OBJ models.
+# (libzip's CMake config references the zipcmp tools, a package of its own: find the library.)
+find_library(SCAL3R_LIBZIP NAMES zip REQUIRED)
+find_path(SCAL3R_LIBZIP_INCLUDE zip.h REQUIRED)
+add_library(scal3r_libzip INTERFACE)
+target_link_libraries(scal3r_libzip INTERFACE ${SCAL3R_LIBZIP})
+target_include_directories(scal3r_libzip INTERFACE ${SCAL3R_LIBZIP_INCLUDE})
+find_package(tinyobjloader REQUIRED)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

@@ -23,9 +23,10 @@ packages=(
   # place recognition and images
   libfaiss-dev libopencv-dev
   # offscreen rendering of synthetic worlds (scal3r synth): EGL surfaceless on Mesa's llvmpipe
-  libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libgl-dev
-  # photographic textures for synthetic worlds, read at run time (optional; see docs/synth.md)
-  mate-backgrounds
+  libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libgl-dev libzip-dev libtinyobjloader-dev
+  # photographic textures and CC0 furniture meshes for synthetic worlds, read at run time
+  # (optional at run time; see docs/synth.md)
+  mate-backgrounds sweethome3d-furniture
 )
 
 missing=()

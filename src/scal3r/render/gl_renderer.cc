@@ -5,6 +5,7 @@
 #include <GL/glext.h>
 
 #include <cmath>
+#include <map>
 #include <string>
 
 #include "scal3r/util/logging.h"
@@ -201,8 +202,35 @@ GlRenderer::GlRenderer(const Scene& scene, const RendererOptions& options) : opt
   glBindVertexArray(vao_);
   glGenBuffers(1, &vbo_);
   glBindBuffer(GL_ARRAY_BUFFER, vbo_);
-  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(scene.vertices.size() * sizeof(Vertex)), scene.vertices.data(),
-               GL_STATIC_DRAW);
+  {
+    // Chunks: triangles grouped by the 4 m grid cell of their centroid (xy), in a stable order.
+    const float cell = 4.0f;
+    std::map<std::pair<int, int>, std::vector<size_t>> cells;
+    for (size_t t = 0; t + 2 < scene.vertices.size(); t += 3) {
+      float cx = 0, cy = 0;
+      for (int k = 0; k < 3; ++k) {
+        cx += scene.vertices[t + static_cast<size_t>(k)].position[0] / 3.0f;
+        cy += scene.vertices[t + static_cast<size_t>(k)].position[1] / 3.0f;
+      }
+      cells[{static_cast<int>(std::floor(cx / cell)), static_cast<int>(std::floor(cy / cell))}].push_back(t);
+    }
+    std::vector<Vertex> sorted;
+    sorted.reserve(scene.vertices.size());
+    for (const auto& [key, triangles] : cells) {
+      Chunk chunk;
+      chunk.first = static_cast<int>(sorted.size());
+      for (const size_t t : triangles) {
+        for (int k = 0; k < 3; ++k) {
+          const Vertex& v = scene.vertices[t + static_cast<size_t>(k)];
+          sorted.push_back(v);
+          chunk.box.extend(Eigen::Vector3f(v.position[0], v.position[1], v.position[2]));
+        }
+      }
+      chunk.count = static_cast<int>(sorted.size()) - chunk.first;
+      chunks_.push_back(chunk);
+    }
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(sorted.size() * sizeof(Vertex)), sorted.data(), GL_STATIC_DRAW);
+  }
   glEnableVertexAttribArray(0);
   glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, sizeof(Vertex), reinterpret_cast<void*>(offsetof(Vertex, position)));
   glEnableVertexAttribArray(1);
@@ -423,7 +451,24 @@ RenderedFrame GlRenderer::Render(const Intrinsics& K, const Eigen::Matrix4d& wor
   glUniform2f(Loc(program_, "u_image_center"), 0.5f * K.width, 0.5f * K.height);
   glUniform1f(Loc(program_, "u_inv_radius2"), 4.0f / (static_cast<float>(K.width) * K.width + static_cast<float>(K.height) * K.height));
   glBindVertexArray(vao_);
-  glDrawArrays(GL_TRIANGLES, 0, vertex_count_);
+  // Frustum culling of the chunks (conservative: a chunk is skipped only when all eight corners of
+  // its box lie behind the near plane or outside one side plane of the view).
+  const double left = -(K.cx + 0.5) / K.fx, right = (K.width - 0.5 - K.cx) / K.fx;
+  const double top = -(K.cy + 0.5) / K.fy, bottom = (K.height - 0.5 - K.cy) / K.fy;
+  for (const Chunk& chunk : chunks_) {
+    bool out_near = true, out_left = true, out_right = true, out_top = true, out_bottom = true;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3f corner = chunk.box.corner(static_cast<Eigen::AlignedBox3f::CornerType>(c));
+      const Eigen::Vector4d p = cam_from_world * Eigen::Vector4d(corner.x(), corner.y(), corner.z(), 1.0);
+      out_near = out_near && p.z() < n;
+      out_left = out_left && p.x() < left * p.z();
+      out_right = out_right && p.x() > right * p.z();
+      out_top = out_top && p.y() < top * p.z();
+      out_bottom = out_bottom && p.y() > bottom * p.z();
+    }
+    if (out_near || out_left || out_right || out_top || out_bottom) continue;
+    glDrawArrays(GL_TRIANGLES, chunk.first, chunk.count);
+  }
 
   RenderedFrame out;
   out.width = K.width;

@@ -73,6 +73,13 @@ class GlRenderer {
   unsigned fbo_ = 0, color_rb_ = 0, depth_tex_rb_ = 0, zbuffer_rb_ = 0;
   int fbo_width_ = 0, fbo_height_ = 0;
   int vertex_count_ = 0;
+  // The vertex buffer is sorted into spatial chunks (triangles by centroid on a 4 m grid); each
+  // frame draws only the chunks whose bounding box meets the view frustum.
+  struct Chunk {
+    int first = 0, count = 0;
+    Eigen::AlignedBox3f box;
+  };
+  std::vector<Chunk> chunks_;
   Scene lighting_;  // the scene's lights and sky (no geometry kept)
   Eigen::Matrix4f light_from_world_ = Eigen::Matrix4f::Identity();
   std::vector<uint8_t> rgba_;

@@ -194,6 +194,19 @@ Reprojection Reproject(const Intrinsics& K, const RenderedFrame& a, const Eigen:
     // Inverse depth is affine in (u, v) on a plane: bilinear interpolation is exact there.
     const double i00 = 1 / d00, i10 = 1 / d10, i01 = 1 / d01, i11 = 1 / d11;
     if (std::abs(i00 + i11 - i10 - i01) > 1e-4 * i00) continue;  // not one plane
+    // The 4 x 4 patch around the sample lies on one plane too (no curved mesh detail below the pixel
+    // size): every second difference of the inverse depth along x and y vanishes.
+    if (u0 < 1 || v0 < 1 || u0 + 2 >= K.width || v0 + 2 >= K.height) continue;
+    bool planar = true;
+    for (int a = -1; a <= 2 && planar; ++a) {
+      for (int c = 0; c <= 1 && planar; ++c) {
+        const float x0 = depth_b(u0 - 1 + c, v0 + a), x1 = depth_b(u0 + c, v0 + a), x2 = depth_b(u0 + 1 + c, v0 + a);
+        const float y0 = depth_b(u0 + a, v0 - 1 + c), y1 = depth_b(u0 + a, v0 + c), y2 = depth_b(u0 + a, v0 + 1 + c);
+        planar = x0 > 0 && x1 > 0 && x2 > 0 && y0 > 0 && y1 > 0 && y2 > 0 &&
+                 std::abs(1 / x0 - 2 / x1 + 1 / x2) <= 1e-4 * i00 && std::abs(1 / y0 - 2 / y1 + 1 / y2) <= 1e-4 * i00;
+      }
+    }
+    if (!planar) continue;
     const double inv = (1 - fv) * ((1 - fu) * i00 + fu * i10) + fv * ((1 - fu) * i01 + fu * i11);
     // Occluded in b. Decals (pictures 1 cm off the wall, rugs, zebra crossings) are real surfaces a
     // few millimetres in front of others: 1e-3 keeps them apart at indoor distances.
@@ -228,7 +241,7 @@ TEST_P(WorldGeometry, DepthAndColourReprojectBetweenFrames) {
   const Intrinsics& K = s.intrinsics();
   for (const auto& [i, j] : std::vector<std::pair<int, int>>{{0, 4}, {20, 23}, {30, 39}}) {
     const RenderedFrame a = s.RenderClean(i), b = s.RenderClean(j);
-    const Reprojection r = Reproject(K, a, s.path().world_from_cam(i), b, s.path().world_from_cam(j), 4000, 17u + i);
+    const Reprojection r = Reproject(K, a, s.path().world_from_cam(i), b, s.path().world_from_cam(j), 8000, 17u + i);
     EXPECT_GT(r.visible, 500) << GetParam() << " frames " << i << ", " << j;
     EXPECT_LT(r.Quantile(0.5), 1e-5);
     EXPECT_GE(r.depth_ok, static_cast<int>(0.99 * r.visible))

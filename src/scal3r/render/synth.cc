@@ -88,6 +88,8 @@ nlohmann::ordered_json SynthOptionsToJson(const SynthOptions& o) {
   j["photo_textures"] = o.world.photo_textures;
   j["photo_dir"] = o.world.photo_dir.string();
   j["texture_size"] = o.world.texture_size;
+  j["furniture_meshes"] = o.world.furniture_meshes;
+  j["furniture_catalog"] = o.world.furniture_catalog.string();
   j["indoor_cells"] = {o.world.indoor_cells_x, o.world.indoor_cells_y};
   j["outdoor_blocks"] = o.world.outdoor_blocks;
   j["layout"] = o.layout;
@@ -99,7 +101,7 @@ SynthOptions SynthOptionsFromJson(const nlohmann::json& j, const std::string& wh
   static const char* known[] = {"world", "seed", "route", "frames", "fps", "speed_mps", "wobble", "width", "height",
                                 "hfov_deg", "shadows", "photometric_jitter", "vignetting", "noise_sigma",
                                 "motion_blur_samples", "photo_textures", "photo_dir", "texture_size", "indoor_cells",
-                                "outdoor_blocks", "layout", "scal3r_version", "intrinsics", "route_length_m",
+                                "outdoor_blocks", "layout", "furniture_meshes", "furniture_catalog", "furniture_models", "scal3r_version", "intrinsics", "route_length_m",
                                 "revisit_pairs", "gl", "photo_files", "triangles"};
   for (const auto& item : j.items()) {
     bool ok = false;
@@ -126,6 +128,8 @@ SynthOptions SynthOptionsFromJson(const nlohmann::json& j, const std::string& wh
   o.world.photo_textures = JsonGet<bool>(j, "photo_textures", o.world.photo_textures, what);
   o.world.photo_dir = JsonGet<std::string>(j, "photo_dir", o.world.photo_dir.string(), what);
   o.world.texture_size = JsonGet<int>(j, "texture_size", o.world.texture_size, what);
+  o.world.furniture_meshes = JsonGet<bool>(j, "furniture_meshes", o.world.furniture_meshes, what);
+  o.world.furniture_catalog = JsonGet<std::string>(j, "furniture_catalog", o.world.furniture_catalog.string(), what);
   if (j.contains("indoor_cells")) {
     const auto cells = JsonGet<std::vector<int>>(j, "indoor_cells", {}, what);
     SCAL3R_THROW_CHECK(cells.size() == 2) << what << ": 'indoor_cells' must be [x, y]";
@@ -200,9 +204,11 @@ SynthOptions ParseSynthSpec(const std::string& spec) {
         o.vignetting = flag();
       } else if (key == "photos") {
         o.world.photo_textures = flag();
+      } else if (key == "meshes") {
+        o.world.furniture_meshes = flag();
       } else {
         SCAL3R_THROW() << spec << ": unknown key '" << key
-                       << "' (seed, frames, size, route, fps, speed, hfov, noise, blur, wobble, shadows, jitter, vignette, photos)";
+                       << "' (seed, frames, size, route, fps, speed, hfov, noise, blur, wobble, shadows, jitter, vignette, photos, meshes)";
       }
     }
   }
@@ -323,6 +329,7 @@ void WriteSynthGroundTruth(const SynthSequence& s, const std::filesystem::path& 
   j["revisit_pairs"] = s.revisits().size();
   j["triangles"] = s.world().scene.triangles();
   j["photo_files"] = s.world().photo_files;
+  j["furniture_models"] = s.world().furniture_models;
   WriteFileAtomically(dir / "world.json", j.dump(2) + "\n");
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "scal3r/render/furniture.h"
 #include "scal3r/render/random.h"
 #include "scal3r/render/textures.h"
 #include "scal3r/util/logging.h"
@@ -44,6 +45,10 @@ class Textures {
     return photo_ids_[index] = static_cast<int>(scene_->textures.size()) - 1;
   }
   bool has_photos() const { return !photos_.empty(); }
+  int Add(Texture t) {
+    scene_->textures.push_back(std::move(t));
+    return static_cast<int>(scene_->textures.size()) - 1;
+  }
 
  private:
   Scene* scene_;
@@ -59,12 +64,6 @@ Box2 Footprint(const V3& lo, const V3& hi) {
   return Box2(V2(std::min(lo.x(), hi.x()), std::min(lo.y(), hi.y())), V2(std::max(lo.x(), hi.x()), std::max(lo.y(), hi.y())));
 }
 
-double DistanceToSegment(const V2& p, const V2& a, const V2& b) {
-  const V2 ab = b - a;
-  const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-12), 0.0, 1.0);
-  return (a + t * ab - p).norm();
-}
-
 // Distance from a box to a polyline (closed), sampled along the segments.
 double DistanceBoxToPolyline(const Box2& box, const std::vector<V2>& poly) {
   double best = 1e18;
@@ -76,6 +75,84 @@ double DistanceBoxToPolyline(const Box2& box, const std::vector<V2>& poly) {
   }
   return best;
 }
+
+// Meshes of a furniture catalogue placed in a scene: candidates that fit against a wall, loaded
+// once each, within a triangle budget.
+class MeshFurniture {
+ public:
+  MeshFurniture(const WorldOptions& o, Scene* scene, Textures* tex, World* world) : scene_(scene), tex_(tex), world_(world) {
+    if (!o.furniture_meshes || !std::filesystem::is_regular_file(o.furniture_catalog)) return;
+    catalog_ = FurnitureCatalog::Open(o.furniture_catalog);
+    texture_size_ = o.texture_size;
+    for (size_t i = 0; i < catalog_->entries().size(); ++i) {
+      const FurnitureEntry& e = catalog_->entries()[i];
+      static const char* rooms[] = {"Living room", "Office", "Bedroom", "Kitchen", "Bathroom", "Miscellaneous"};
+      bool room = false;
+      for (const char* r : rooms) room = room || e.category == r;
+      if (room && !e.door_or_window && e.width_m >= 0.3 && e.width_m <= 2.0 && e.depth_m >= 0.2 && e.depth_m <= 0.95 &&
+          e.height_m >= 0.3 && e.elevation_m + e.height_m <= 2.4) {
+        candidates_.push_back(i);
+      }
+    }
+  }
+  bool available() const { return catalog_ != nullptr && !candidates_.empty(); }
+  // A model that fits `max_width` along the wall, or -1.
+  int Pick(SplitMix64* rng, double max_width) {
+    for (int attempt = 0; attempt < 8 && available(); ++attempt) {
+      const size_t i = candidates_[rng->Below(candidates_.size())];
+      if (catalog_->entries()[i].width_m > max_width) continue;
+      auto it = loaded_.find(i);
+      if (it == loaded_.end()) {
+        FurnitureModel m = catalog_->Load(i, texture_size_);
+        if (m.triangles() > 3000) m.positions.clear();  // too heavy for a software rasteriser
+        it = loaded_.emplace(i, std::move(m)).first;
+      }
+      if (it->second.positions.empty() || budget_ < static_cast<int64_t>(it->second.triangles())) continue;
+      return static_cast<int>(i);
+    }
+    return -1;
+  }
+  const FurnitureEntry& entry(int i) const { return catalog_->entries()[static_cast<size_t>(i)]; }
+  // Places model i with its footprint centred at `centre` and its front towards `yaw` (radians;
+  // 0: the front faces -y).
+  void Place(int i, const Eigen::Vector2d& centre, double yaw) {
+    FurnitureModel& m = loaded_.at(static_cast<size_t>(i));
+    auto layers = layers_.find(static_cast<size_t>(i));
+    if (layers == layers_.end()) {
+      std::vector<int> ids;
+      for (const Texture& t : m.textures) ids.push_back(tex_->Add(t));
+      layers = layers_.emplace(static_cast<size_t>(i), ids).first;
+      world_->furniture_models.push_back(m.entry.id);
+    }
+    const Eigen::Matrix3f R = Eigen::AngleAxisf(static_cast<float>(yaw), Eigen::Vector3f::UnitZ()).toRotationMatrix();
+    const Eigen::Vector3f t(static_cast<float>(centre.x()), static_cast<float>(centre.y()),
+                            static_cast<float>(m.entry.elevation_m));
+    for (size_t k = 0; k < m.positions.size(); ++k) {
+      Vertex v;
+      const Eigen::Vector3f p = R * m.positions[k] + t, n = R * m.normals[k];
+      for (int c = 0; c < 3; ++c) {
+        v.position[c] = p[c];
+        v.normal[c] = n[c];
+      }
+      v.uv[0] = m.uvs[k].x();
+      v.uv[1] = m.uvs[k].y();
+      v.layer = static_cast<float>(layers->second[static_cast<size_t>(m.material[k / 3])]);
+      scene_->vertices.push_back(v);
+    }
+    budget_ -= static_cast<int64_t>(m.triangles());
+  }
+
+ private:
+  Scene* scene_;
+  Textures* tex_;
+  World* world_;
+  std::shared_ptr<FurnitureCatalog> catalog_;
+  int texture_size_ = 256;
+  std::vector<size_t> candidates_;
+  std::map<size_t, FurnitureModel> loaded_;
+  std::map<size_t, std::vector<int>> layers_;
+  int64_t budget_ = 10000;  // triangles per world (keeps 128x96 above 200 frames/s on llvmpipe)
+};
 
 // ---------------------------------------------------------------------------------------------
 // Indoor: rooms on an nx x ny grid; the outer ring of rooms is furnished and joined by doors in a
@@ -217,7 +294,9 @@ void BuildIndoor(const WorldOptions& o, World* w) {
   w->routes["ring"] = route;
   w->default_route = "ring";
 
-  // Furniture against the walls, clear of the circuit (>= 1.0 m) and of the doors.
+  // Furniture against the walls, clear of the circuit (>= 1.0 m) and of the doors: catalogue
+  // meshes for about half of the pieces when installed, else composed boxes.
+  MeshFurniture meshes(o, &scene, &tex, w);
   const float keep = 1.0f;
   int picture = 0;
   for (const auto& cell : ring) {
@@ -226,10 +305,19 @@ void BuildIndoor(const WorldOptions& o, World* w) {
     const int items = 3 + static_cast<int>(rng.Below(3));
     for (int attempt = 0, placed = 0; attempt < 40 && placed < items; ++attempt) {
       const int side = static_cast<int>(rng.Below(4));  // 0: y0 wall, 1: x1, 2: y1, 3: x0
-      const int type = static_cast<int>(rng.Below(6));  // table, shelf, cabinet, sofa, plant, boxes
+      int type = static_cast<int>(rng.Below(6));  // table, shelf, cabinet, sofa, plant, boxes; 6: a mesh
       const double widths[] = {1.2, 0.9, 1.0, 1.8, 0.5, 0.7}, depths[] = {0.7, 0.35, 0.5, 0.8, 0.5, 0.6};
-      const double wdt = widths[type], dep = depths[type];
+      double wdt = widths[type], dep = depths[type];
       const double along_len = (side % 2 == 0) ? (x1 - x0) : (y1 - y0);
+      int mesh = -1;
+      if (meshes.available() && rng.Below(2) == 0) {
+        mesh = meshes.Pick(&rng, along_len - 0.4);
+        if (mesh >= 0) {
+          type = 6;
+          wdt = meshes.entry(mesh).width_m;
+          dep = meshes.entry(mesh).depth_m;
+        }
+      }
       if (along_len < wdt + 0.4) continue;
       const double t = rng.Uniform(0.2 + 0.5 * wdt, along_len - 0.2 - 0.5 * wdt);
       const double gap = 0.02;
@@ -249,7 +337,12 @@ void BuildIndoor(const WorldOptions& o, World* w) {
       const V3 L(static_cast<float>(lo.x()), static_cast<float>(lo.y()), 0.0f);
       const V3 U(static_cast<float>(hi.x()), static_cast<float>(hi.y()), 0.0f);
       const int variant = static_cast<int>(rng.Below(4));
+      // The front faces the room: away from wall 0 (y0) is +y, from 1 (x1) -x, from 2 (y1) -y, from 3 (x0) +x.
+      const double yaws[4] = {M_PI, -0.5 * M_PI, 0.0, 0.5 * M_PI};
       switch (type) {
+        case 6:
+          meshes.Place(mesh, 0.5 * (lo + hi), yaws[side]);
+          break;
         case 0: {  // table: top and four legs
           const int wood = tex.Procedural(ProceduralTexture::kWood, variant);
           b.AddBox(V3(L.x(), L.y(), 0.72f), V3(U.x(), U.y(), 0.76f), wood, 0.8f, -1, false);

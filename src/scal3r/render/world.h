@@ -28,6 +28,10 @@ struct WorldOptions {
   bool photo_textures = true;
   std::filesystem::path photo_dir = "/usr/share/backgrounds/mate";
   int texture_size = 256;
+  // Furniture meshes from a Sweet Home 3D catalogue (sweethome3d-furniture's CC0 set by default)
+  // for about half of the indoor furniture; procedural boxes only when false or when missing.
+  bool furniture_meshes = true;
+  std::filesystem::path furniture_catalog = "/usr/share/sweethome3d/furniture/BlendSwap-CC-0.sh3f";
   int indoor_cells_x = 4, indoor_cells_y = 3;  // rooms on the grid; the outer ring is walkable
   int outdoor_blocks = 4;                       // blocks per axis (>= 4 for the figure-eight)
 
@@ -56,6 +60,7 @@ struct World {
   std::map<std::string, Route> routes;  // indoor: "ring"; outdoor: "figure8", "loop"
   std::string default_route;
   std::vector<std::string> photo_files;  // photographs used as textures (for licences)
+  std::vector<std::string> furniture_models;  // catalogue ids of the meshes placed
 };
 
 // Throws scal3r::Error for invalid options (unknown kind, too few cells or blocks).
