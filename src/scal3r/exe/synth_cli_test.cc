@@ -1,6 +1,7 @@
 // `scal3r synth` as a user runs it: a TUM-layout folder, regeneration from world.json, bad input
 // (exit 2 naming the value), and a synthetic sequence streamed into `scal3r run` (tiny fixture
 // model, $SCAL3R_CUT3R_FIXTURE) and scored by `scal3r eval` against the ground truth it wrote.
+#include <cstdlib>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -65,6 +66,18 @@ TEST_F(SynthCliTest, BadInputIsNamed) {
   EXPECT_NE(r.err.find("missing.json"), std::string::npos) << r.err;
   r = testing::RunScal3r({"synth", "--world", "cave", "--out", (dir_ / "w").string()}, dir_);
   EXPECT_EQ(r.exit_code, 2);
+}
+
+TEST_F(SynthCliTest, MissingEglIsNamedAndWritesNothing) {
+  // GLVND finds no EGL vendor: what a machine without libegl-mesa0 sees.
+  ::setenv("__EGL_VENDOR_LIBRARY_FILENAMES", (dir_ / "no_vendor.json").c_str(), 1);
+  const auto out = dir_ / "no_egl";
+  const auto r = testing::RunScal3r({"synth", "--frames", "2", "--size", "32x24", "--out", out.string()}, dir_);
+  ::unsetenv("__EGL_VENDOR_LIBRARY_FILENAMES");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("EGL"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("libegl-mesa0"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
 }
 
 TEST_F(SynthCliTest, StreamedIntoRunAndScored) {

@@ -145,6 +145,7 @@ std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions
   if (!render::IsSynthSpec(input)) return FrameSource::Open(o.input, o.frames);
   std::shared_ptr<render::SynthSequence> sequence;
   auto source = render::OpenSynthFrameSource(input, o.frames, &sequence);
+  sequence->gl_description();  // the renderer first: without EGL/GL nothing is written
   render::WriteSynthGroundTruth(*sequence, o.out);
   WriteFileAtomically(o.out / "groundtruth.tum", FormatTumTrajectory(sequence->GroundTruth()));
   return source;

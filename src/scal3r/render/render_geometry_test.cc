@@ -353,6 +353,19 @@ TEST(RenderEffects, NoiseHasTheRequestedSigmaAndEffectsSwitchOff) {
   const SynthFrame j = jittered.Render(3);
   EXPECT_NE(j.image.pixels, clean.rgb);
   EXPECT_EQ(j.depth, clean.depth);
+  // Motion blur: renders over the half frame interval before the frame, averaged; the depth is the
+  // frame's own.
+  o.photometric_jitter = false;
+  o.vignetting = false;
+  o.motion_blur_samples = 4;
+  SynthSequence blurred(o);
+  const SynthFrame b = blurred.Render(3);
+  EXPECT_EQ(b.depth, clean.depth);
+  double diff = 0;
+  for (size_t p = 0; p < clean.rgb.size(); ++p) diff += std::abs(static_cast<double>(b.image.pixels[p]) - clean.rgb[p]);
+  diff /= static_cast<double>(clean.rgb.size());
+  EXPECT_GT(diff, 0.2);   // moving camera: the average differs from the sharp frame
+  EXPECT_LT(diff, 20.0);  // ... but it is the same view
 }
 
 }  // namespace

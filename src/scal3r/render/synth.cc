@@ -336,6 +336,7 @@ void WriteSynthGroundTruth(const SynthSequence& s, const std::filesystem::path& 
 void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path& dir,
                        const std::function<void(int64_t, int64_t)>& progress) {
   SynthSequence s(options);
+  s.gl_description();  // creates the renderer: without EGL/GL nothing is written
   std::filesystem::create_directories(dir);
   const std::string& layout = options.layout;
   const int64_t n = s.size();
