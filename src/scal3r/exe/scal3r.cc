@@ -37,7 +37,7 @@ void PrintUsage(std::FILE* out) {
                "commands:\n",
                SCAL3R_VERSION);
   for (const Command& command : Commands()) {
-    std::fprintf(out, "  %-10s %s\n", command.name, command.help);
+    std::fprintf(out, "  %-14s %s\n", command.name, command.help);
   }
 }
 

@@ -21,7 +21,7 @@ int RunSynth(int argc, char** argv) {
                "scal3r synth");
   render::SynthOptions o;
   std::string size = std::to_string(o.width) + "x" + std::to_string(o.height), out, config;
-  bool no_shadows = false, no_jitter = false, no_vignette = false, procedural = false;
+  bool no_shadows = false, no_jitter = false, no_vignette = false, procedural = false, no_meshes = false;
   app.add_option("--world", o.world.kind, "indoor (rooms, doors, furniture) or outdoor (street blocks)")
       ->check(CLI::IsMember({"indoor", "outdoor"}))->capture_default_str();
   app.add_option("--seed", o.world.seed, "World and path seed (same seed: identical frames)")->capture_default_str();
@@ -41,6 +41,7 @@ int RunSynth(int argc, char** argv) {
   app.add_flag("--no-jitter", no_jitter, "No exposure / white-balance drift");
   app.add_flag("--no-vignette", no_vignette, "No vignetting");
   app.add_flag("--procedural-textures", procedural, "Procedural textures only (no photographs from packages)");
+  app.add_flag("--no-furniture-meshes", no_meshes, "Indoor furniture of boxes only (no sweethome3d-furniture meshes)");
   app.add_option("--config", config, "Regenerate from a world.json (its options replace the flags above)");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
@@ -66,6 +67,7 @@ int RunSynth(int argc, char** argv) {
       o.photometric_jitter = !no_jitter;
       o.vignetting = !no_vignette;
       o.world.photo_textures = !procedural;
+      o.world.furniture_meshes = !no_meshes;
     }
     const Timer timer;
     ProgressLine progress("scal3r synth", 50);

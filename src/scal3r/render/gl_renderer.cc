@@ -108,8 +108,16 @@ uniform vec3 u_horizon;
 uniform vec3 u_sun_direction;
 uniform int u_use_sun;
 uniform vec3 u_gain;
+uniform float u_cloud_cover;
+uniform vec2 u_cloud_offset;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out float o_depth;
+float Hash(vec2 p) { return fract(sin(dot(p, vec2(127.1, 311.7))) * 43758.5453); }
+float Noise(vec2 p) {
+  vec2 i = floor(p), f = fract(p);
+  f = f * f * (3.0 - 2.0 * f);
+  return mix(mix(Hash(i), Hash(i + vec2(1.0, 0.0)), f.x), mix(Hash(i + vec2(0.0, 1.0)), Hash(i + vec2(1.0, 1.0)), f.x), f.y);
+}
 void main() {
   vec2 uv = gl_FragCoord.xy - 0.5;
   vec3 ray = normalize(u_world_from_cam_rotation * vec3((uv.x - u_intrinsics.z) / u_intrinsics.x,
@@ -117,6 +125,13 @@ void main() {
   float t = clamp(ray.z, 0.0, 1.0);
   vec3 c = mix(u_horizon, u_zenith, pow(t, 0.6));
   if (u_use_sun != 0) c += vec3(1.0, 0.9, 0.7) * pow(max(dot(ray, u_sun_direction), 0.0), 200.0);
+  if (u_cloud_cover > 0.0 && ray.z > 0.0) {
+    // A cloud layer: fractal noise on the plane the ray meets at unit height, faded at the horizon.
+    vec2 p = ray.xy / (ray.z + 0.05) * 1.5 + u_cloud_offset;
+    float n = 0.5 * Noise(p) + 0.25 * Noise(2.03 * p) + 0.125 * Noise(4.01 * p) + 0.0625 * Noise(8.02 * p);
+    float cloud = smoothstep(1.0 - u_cloud_cover, 1.0 - u_cloud_cover + 0.25, n / 0.9375) * smoothstep(0.0, 0.25, ray.z);
+    c = mix(c, vec3(0.93, 0.94, 0.96) * (0.8 + 0.2 * n), cloud);
+  }
   o_color = vec4(clamp(c * u_gain, 0.0, 1.0), 1.0);
   o_depth = -1.0;
 }
@@ -268,6 +283,8 @@ GlRenderer::GlRenderer(const Scene& scene, const RendererOptions& options) : opt
   lighting_.lights = scene.lights;
   lighting_.sky_zenith = scene.sky_zenith;
   lighting_.sky_horizon = scene.sky_horizon;
+  lighting_.cloud_cover = scene.cloud_cover;
+  lighting_.cloud_offset = scene.cloud_offset;
   if (scene.has_sun && options_.shadows) RenderShadowMap(scene);
 }
 
@@ -414,6 +431,8 @@ RenderedFrame GlRenderer::Render(const Intrinsics& K, const Eigen::Matrix4d& wor
   glUniform3fv(Loc(sky_program_, "u_sun_direction"), 1, lighting_.sun_direction.data());
   glUniform1i(Loc(sky_program_, "u_use_sun"), lighting_.has_sun ? 1 : 0);
   glUniform3fv(Loc(sky_program_, "u_gain"), 1, gain.data());
+  glUniform1f(Loc(sky_program_, "u_cloud_cover"), lighting_.cloud_cover);
+  glUniform2fv(Loc(sky_program_, "u_cloud_offset"), 1, lighting_.cloud_offset.data());
   glBindVertexArray(empty_vao_);
   glDrawArrays(GL_TRIANGLES, 0, 3);
 

@@ -44,6 +44,9 @@ struct Scene {
   // Background (sky): vertical gradient by the elevation of the viewing ray. Sky pixels get depth -1.
   Eigen::Vector3f sky_zenith = Eigen::Vector3f(0.25f, 0.45f, 0.85f);
   Eigen::Vector3f sky_horizon = Eigen::Vector3f(0.75f, 0.82f, 0.92f);
+  // Procedural clouds in the sky (0: none), shifted by a seeded offset.
+  float cloud_cover = 0.0f;
+  Eigen::Vector2f cloud_offset = Eigen::Vector2f::Zero();
   // The region the sun's shadow map covers (empty: the whole scene).
   Eigen::AlignedBox3f shadow_box;
 

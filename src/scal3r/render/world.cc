@@ -443,6 +443,9 @@ void BuildOutdoor(const WorldOptions& o, World* w) {
                            static_cast<float>(std::sin(sun_azimuth) * std::cos(sun_elevation)),
                            static_cast<float>(std::sin(sun_elevation)));
   scene.ambient = V3(0.33f, 0.36f, 0.43f);
+  SplitMix64 sky(HashCombine(o.seed, 0xC10D));  // its own stream: the rest of the world does not move
+  scene.cloud_cover = static_cast<float>(sky.Uniform(0.25, 0.6));
+  scene.cloud_offset = Eigen::Vector2f(static_cast<float>(sky.Uniform(0.0, 100.0)), static_cast<float>(sky.Uniform(0.0, 100.0)));
   scene.shadow_box = Eigen::AlignedBox3f(V3(static_cast<float>(S[0] - 20), static_cast<float>(S[0] - 20), 0.0f),
                                          V3(static_cast<float>(S[nb] + 20), static_cast<float>(S[nb] + 20), 45.0f));
   const float lo_all = static_cast<float>(S[0] - 400), hi_all = static_cast<float>(S[nb] + 400);
