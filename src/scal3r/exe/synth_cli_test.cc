@@ -68,6 +68,22 @@ TEST_F(SynthCliTest, BadInputIsNamed) {
   EXPECT_EQ(r.exit_code, 2);
 }
 
+TEST_F(SynthCliTest, TartanAirLayoutTrainsUnchanged) {
+  const auto weights = testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny") / "model.pth";
+  SCAL3R_SKIP_IF_MISSING(weights);
+  const auto data = dir_ / "tartanair";
+  auto r = testing::RunScal3r({"synth", "--world", "indoor", "--seed", "6", "--frames", "16", "--size", "96x64",
+                               "--layout", "tartanair", "--out", data.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = testing::RunScal3r({"train", "--data", data.string(), "--init", weights.string(), "--out", (dir_ / "train").string(),
+                          "--resolution", "64x48", "--batch", "2", "--samples-per-epoch", "4", "--epochs", "1",
+                          "--warmup-epochs", "1", "--no-augment", "--threads", "2", "--workers", "1"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir_ / "train" / "model.safetensors"));
+  const auto report = nlohmann::json::parse(ReadFileToString(dir_ / "train" / "train.json"));
+  EXPECT_TRUE(report.dump().find("nan") == std::string::npos) << report.dump();
+}
+
 TEST_F(SynthCliTest, MissingEglIsNamedAndWritesNothing) {
   // GLVND finds no EGL vendor: what a machine without libegl-mesa0 sees.
   ::setenv("__EGL_VENDOR_LIBRARY_FILENAMES", (dir_ / "no_vendor.json").c_str(), 1);

@@ -73,6 +73,15 @@ TartanAirSequence TartanAirSequence::Open(const std::filesystem::path& dir) {
       }
       s.raw_poses_.push_back(TartanAirWorldFromCam(v).cast<float>());
     }
+    s.raw_intrinsics_ << 320.f, 0.f, 320.f, 0.f, 320.f, 240.f, 0.f, 0.f, 1.f;
+    if (std::filesystem::is_regular_file(dir / "intrinsics.txt")) {
+      std::ifstream k(dir / "intrinsics.txt");
+      float fx = 0, fy = 0, cx = 0, cy = 0;
+      SCAL3R_THROW_CHECK(static_cast<bool>(k >> fx >> fy >> cx >> cy >> s.raw_width_ >> s.raw_height_) && fx > 0 && fy > 0 &&
+                         s.raw_width_ > 0 && s.raw_height_ > 0)
+          << (dir / "intrinsics.txt").string() << ": expected 'fx fy cx cy width height' (positive focal lengths and size)";
+      s.raw_intrinsics_ << fx, 0.f, cx, 0.f, fy, cy, 0.f, 0.f, 1.f;
+    }
     SCAL3R_THROW_CHECK(s.raw_poses_.size() == s.stems_.size())
         << (dir / "pose_left.txt").string() << ": " << s.raw_poses_.size() << " poses for " << s.stems_.size()
         << " images in " << (dir / "image_left").string();
@@ -101,7 +110,10 @@ TartanAirFrame TartanAirSequence::Load(int64_t i) const {
   if (layout_ == TartanAirLayout::kRaw) {
     f.image = ReadImageRgb(dir_ / "image_left" / (stem + "_left.png"));
     f.depth = ReadDepth(dir_ / "depth_left" / (stem + "_left_depth.npy"), f.image.width, f.image.height);
-    f.intrinsics << 320.f, 0.f, 320.f, 0.f, 320.f, 240.f, 0.f, 0.f, 1.f;
+    f.intrinsics = raw_intrinsics_;
+    SCAL3R_THROW_CHECK(raw_width_ == 0 || (f.image.width == raw_width_ && f.image.height == raw_height_))
+        << (dir_ / "image_left" / (stem + "_left.png")).string() << ": " << f.image.width << "x" << f.image.height
+        << ", but intrinsics.txt says " << raw_width_ << "x" << raw_height_;
     f.world_from_cam = raw_poses_[static_cast<size_t>(i)];
   } else {
     f.image = ReadImageRgb(dir_ / (stem + "_rgb.png"));

@@ -1,5 +1,6 @@
 // TartanAir sequences for training, read directly in TartanAir's original layout
-// (image_left/NNNNNN_left.png, depth_left/NNNNNN_left_depth.npy, pose_left.txt in NED) or in the
+// (image_left/NNNNNN_left.png, depth_left/NNNNNN_left_depth.npy, pose_left.txt in NED; TartanAir's
+// fixed intrinsics unless an intrinsics.txt says otherwise, as in `scal3r synth` output) or in the
 // layout of CUT3R's preprocess_tartanair.py (NNNNNN_rgb.png, NNNNNN_depth.npy, NNNNNN_cam.npz),
 // and the reference dataset's per-view preparation: depth masking, crop around the principal
 // point, Lanczos rescale to the training resolution (+ crop augmentation), world points
@@ -43,6 +44,10 @@ class TartanAirSequence {
   TartanAirLayout layout_ = TartanAirLayout::kRaw;
   std::vector<std::string> stems_;          // "000000", ...
   std::vector<Eigen::Matrix4f> raw_poses_;  // raw layout: world_from_cam (OpenCV axes)
+  // Raw layout: TartanAir's (fx = fy = 320, cx = 320, cy = 240), or an intrinsics.txt next to
+  // pose_left.txt ("fx fy cx cy width height", as `scal3r synth` writes it).
+  Eigen::Matrix3f raw_intrinsics_;
+  int raw_width_ = 0, raw_height_ = 0;  // from intrinsics.txt (0: not checked)
 };
 
 // Every sequence folder under `root` (root itself included), in sorted path order.

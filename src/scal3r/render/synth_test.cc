@@ -111,6 +111,10 @@ TEST(SynthLayouts, TartanAirLayoutReadsBackThroughTheTrainersReader) {
   const TartanAirFrame frame = seq.Load(2);
   const SynthFrame f = render.Render(2);
   EXPECT_EQ(frame.image.pixels, f.image.pixels);
+  // The intrinsics come from intrinsics.txt, not TartanAir's fixed 320 / 320 / 240.
+  EXPECT_FLOAT_EQ(frame.intrinsics(0, 0), static_cast<float>(render.intrinsics().fx));
+  EXPECT_FLOAT_EQ(frame.intrinsics(0, 2), 31.5f);
+  EXPECT_FLOAT_EQ(frame.intrinsics(1, 2), 23.5f);
   ASSERT_EQ(frame.depth.size(), f.depth.size());
   int sky = 0;
   for (size_t i = 0; i < f.depth.size(); ++i) {

@@ -181,7 +181,9 @@ TEST_F(TrainParity, ForwardLossAndGradients) {
   }
   EXPECT_EQ(checked, summary_.at("num_trainable").get<int64_t>());
   for (const auto& item : trainer.model()->named_parameters()) {
-    if (!item.value().requires_grad()) EXPECT_FALSE(item.value().grad().defined()) << item.key();
+    if (!item.value().requires_grad()) {
+      EXPECT_FALSE(item.value().grad().defined()) << item.key();
+    }
   }
   // The trainer's memory bound (a graph over the query rows only) changes no value: the plain
   // forward gives the same relative poses and gradients.
