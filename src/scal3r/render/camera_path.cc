@@ -63,23 +63,6 @@ std::vector<V2> FilletPath(const std::vector<V2>& w, double radius, double step)
   return out;
 }
 
-// Sum of three sinusoids with seeded frequencies in [f_lo, f_hi] Hz and phases; peak |value| <= amplitude.
-struct Wobble {
-  double a[3], f[3], phi[3];
-  Wobble(SplitMix64* rng, double amplitude, double f_lo, double f_hi) {
-    for (int k = 0; k < 3; ++k) {
-      a[k] = amplitude / 3.0;
-      f[k] = rng->Uniform(f_lo, f_hi);
-      phi[k] = rng->Uniform(0.0, 2.0 * M_PI);
-    }
-  }
-  double operator()(double t) const {
-    double v = 0;
-    for (int k = 0; k < 3; ++k) v += a[k] * std::sin(2.0 * M_PI * f[k] * t + phi[k]);
-    return v;
-  }
-};
-
 }  // namespace
 
 bool CameraPathOptions::Check() const {
@@ -105,7 +88,6 @@ CameraPath::CameraPath(const World& world, const CameraPathOptions& o) {
   speed_ = o.speed_mps > 0 ? o.speed_mps : (car_ ? 8.0 : 0.8);
   eye_height_ = route.eye_height_m;
   look_ahead_ = car_ ? 2.0 : 0.6;
-  wobble_ = o.wobble;
   default_revisit_distance_ = car_ ? 3.0 : 0.6;
 
   const double step = 0.05;
@@ -127,20 +109,16 @@ CameraPath::CameraPath(const World& world, const CameraPathOptions& o) {
 
   SplitMix64 rng(HashCombine(o.seed, 0xCA3E));
   const double w = o.wobble;
-  // Order: speed, lateral, height, yaw, pitch, roll.
+  // Order: speed, lateral, height, yaw, pitch, roll (the seed's stream depends on it).
   const double speed_f = car_ ? 0.05 : 0.15;
-  const Wobble speed(&rng, 0.15 * speed_ / (2.0 * M_PI * speed_f * 1.5), speed_f, 1.5 * speed_f);
-  const Wobble lateral(&rng, w * (car_ ? 0.1 : 0.08), 0.05, 0.3);
-  const Wobble height(&rng, w * (car_ ? 0.02 : 0.04), 0.1, 0.5);
-  const Wobble yaw(&rng, w * (car_ ? 1.0 : 7.0) * M_PI / 180.0, 0.05, car_ ? 0.3 : 0.4);
-  const Wobble pitch(&rng, w * (car_ ? 0.6 : 3.0) * M_PI / 180.0, 0.1, 0.6);
-  const Wobble roll(&rng, w * (car_ ? 0.4 : 2.0) * M_PI / 180.0, 0.1, 0.6);
-  const double pitch0 = car_ ? 0.0 : -5.0 * M_PI / 180.0;
-  const double bob = car_ ? 0.0 : 0.012 * w;  // steps at ~1.8 Hz
-  for (const Wobble* wb : {&speed, &lateral, &height, &yaw, &pitch, &roll}) {
-    for (int k = 0; k < 3; ++k) wobble_params_.insert(wobble_params_.end(), {wb->a[k], wb->f[k], wb->phi[k]});
-  }
-  wobble_params_.insert(wobble_params_.end(), {pitch0, bob});
+  speed_wobble_ = Wobble::Make(&rng, 0.15 * speed_ / (2.0 * M_PI * speed_f * 1.5), speed_f, 1.5 * speed_f);
+  lateral_ = Wobble::Make(&rng, w * (car_ ? 0.1 : 0.08), 0.05, 0.3);
+  height_ = Wobble::Make(&rng, w * (car_ ? 0.02 : 0.04), 0.1, 0.5);
+  yaw_ = Wobble::Make(&rng, w * (car_ ? 1.0 : 7.0) * M_PI / 180.0, 0.05, car_ ? 0.3 : 0.4);
+  pitch_ = Wobble::Make(&rng, w * (car_ ? 0.6 : 3.0) * M_PI / 180.0, 0.1, 0.6);
+  roll_ = Wobble::Make(&rng, w * (car_ ? 0.4 : 2.0) * M_PI / 180.0, 0.1, 0.6);
+  pitch0_ = car_ ? 0.0 : -5.0 * M_PI / 180.0;
+  bob_ = car_ ? 0.0 : 0.012 * w;
 
   world_from_cam_.reserve(static_cast<size_t>(o.frames));
   for (int64_t i = 0; i < o.frames; ++i) {
@@ -162,6 +140,22 @@ CameraPath::CameraPath(const World& world, const CameraPathOptions& o) {
   }
 }
 
+CameraPath::Wobble CameraPath::Wobble::Make(SplitMix64* rng, double amplitude, double f_lo, double f_hi) {
+  Wobble w;
+  for (int k = 0; k < 3; ++k) {
+    w.a[k] = amplitude / 3.0;
+    w.f[k] = rng->Uniform(f_lo, f_hi);
+    w.phi[k] = rng->Uniform(0.0, 2.0 * M_PI);
+  }
+  return w;
+}
+
+double CameraPath::Wobble::operator()(double t) const {
+  double v = 0;
+  for (int k = 0; k < 3; ++k) v += a[k] * std::sin(2.0 * M_PI * f[k] * t + phi[k]);
+  return v;
+}
+
 V2 CameraPath::PointAt(double s) const {
   s = std::fmod(s, length_);
   if (s < 0) s += length_;
@@ -173,23 +167,14 @@ V2 CameraPath::PointAt(double s) const {
 }
 
 Eigen::Matrix4d CameraPath::PoseAt(double t) const {
-  auto wobble = [&](int index, double time) {
-    double v = 0;
-    for (int k = 0; k < 3; ++k) {
-      const double* p = &wobble_params_[static_cast<size_t>(9 * index + 3 * k)];
-      v += p[0] * std::sin(2.0 * M_PI * p[1] * time + p[2]);
-    }
-    return v;
-  };
-  const double pitch0 = wobble_params_[54], bob = wobble_params_[55];
-  const double s = speed_ * t + wobble(0, t);
+  const double s = speed_ * t + speed_wobble_(t);
   const V2 p = PointAt(s);
   const V2 tangent = (PointAt(s + look_ahead_) - PointAt(s - look_ahead_)).normalized();
   const V2 right(tangent.y(), -tangent.x());
-  const V2 q = p + right * wobble(1, t);
-  const double z = eye_height_ + wobble(2, t) + bob * std::sin(2.0 * M_PI * 1.8 * t);
-  const double yaw = std::atan2(tangent.y(), tangent.x()) + wobble(3, t);
-  const double pitch = pitch0 + wobble(4, t), roll = wobble(5, t);
+  const V2 q = p + right * lateral_(t);
+  const double z = eye_height_ + height_(t) + bob_ * std::sin(2.0 * M_PI * 1.8 * t);
+  const double yaw = std::atan2(tangent.y(), tangent.x()) + yaw_(t);
+  const double pitch = pitch0_ + pitch_(t), roll = roll_(t);
   const Eigen::Vector3d f(std::cos(pitch) * std::cos(yaw), std::cos(pitch) * std::sin(yaw), std::sin(pitch));
   const Eigen::Vector3d r0 = f.cross(Eigen::Vector3d::UnitZ()).normalized();
   const Eigen::Vector3d d0 = f.cross(r0);

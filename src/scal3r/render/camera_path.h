@@ -17,6 +17,8 @@
 namespace scal3r {
 namespace render {
 
+class SplitMix64;
+
 struct CameraPathOptions {
   std::string route;       // a key of World::routes; empty: the world's default
   int64_t frames = 300;
@@ -54,13 +56,22 @@ class CameraPath {
  private:
   Eigen::Vector2d PointAt(double s) const;  // on the (offset) dense path, s modulo the lap
 
+  // A sum of three seeded sinusoids (peak |value| <= amplitude), a smooth function of time.
+  struct Wobble {
+    double a[3] = {0, 0, 0}, f[3] = {0, 0, 0}, phi[3] = {0, 0, 0};
+    double operator()(double t) const;
+    // Seeded frequencies in [f_lo, f_hi] Hz and phases, amplitude / 3 each.
+    static Wobble Make(SplitMix64* rng, double amplitude, double f_lo, double f_hi);
+  };
+
   bool car_ = false;
-  double fps_ = 30, speed_ = 1, length_ = 0, eye_height_ = 1.5, look_ahead_ = 0.5, wobble_ = 1.0;
+  double fps_ = 30, speed_ = 1, length_ = 0, eye_height_ = 1.5, look_ahead_ = 0.5;
   double default_revisit_distance_ = 0.6;
   std::string route_name_;
   std::vector<Eigen::Vector2d> points_;  // dense closed path (5 cm)
   std::vector<double> arc_;              // arc length at each point; arc_.back() = length_ at the closing point
-  std::vector<double> wobble_params_;    // amplitudes, frequencies, phases (see PoseAt)
+  Wobble speed_wobble_, lateral_, height_, yaw_, pitch_, roll_;  // metres / radians
+  double pitch0_ = 0, bob_ = 0;  // mean pitch; step bob amplitude (1.8 Hz)
   std::vector<Eigen::Matrix4d> world_from_cam_;
 };
 

@@ -147,17 +147,23 @@ const char* kShadowFragmentShader = R"(#version 330 core
 void main() {}
 )";
 
+// Throws with the info log when a shader's compile or a program's link status is false.
+void CheckStatus(unsigned id, GLenum status, void (*get_iv)(GLuint, GLenum, GLint*),
+                 void (*get_log)(GLuint, GLsizei, GLsizei*, GLchar*), const char* what) {
+  GLint ok = 0;
+  get_iv(id, status, &ok);
+  if (!ok) {
+    char log[4096];
+    get_log(id, sizeof(log), nullptr, log);
+    SCAL3R_THROW() << "GL: " << what << " failed: " << log;
+  }
+}
+
 unsigned Compile(unsigned type, const char* source) {
   const unsigned shader = glCreateShader(type);
   glShaderSource(shader, 1, &source, nullptr);
   glCompileShader(shader);
-  GLint ok = 0;
-  glGetShaderiv(shader, GL_COMPILE_STATUS, &ok);
-  if (!ok) {
-    char log[4096];
-    glGetShaderInfoLog(shader, sizeof(log), nullptr, log);
-    SCAL3R_THROW() << "GL: shader compilation failed: " << log;
-  }
+  CheckStatus(shader, GL_COMPILE_STATUS, glGetShaderiv, glGetShaderInfoLog, "shader compilation");
   return shader;
 }
 
@@ -169,13 +175,7 @@ unsigned Link(const char* vs, const char* fs) {
   glLinkProgram(program);
   glDeleteShader(v);
   glDeleteShader(f);
-  GLint ok = 0;
-  glGetProgramiv(program, GL_LINK_STATUS, &ok);
-  if (!ok) {
-    char log[4096];
-    glGetProgramInfoLog(program, sizeof(log), nullptr, log);
-    SCAL3R_THROW() << "GL: program link failed: " << log;
-  }
+  CheckStatus(program, GL_LINK_STATUS, glGetProgramiv, glGetProgramInfoLog, "program link");
   return program;
 }
 
@@ -276,16 +276,37 @@ GlRenderer::GlRenderer(const Scene& scene, const RendererOptions& options) : opt
   glTexParameteri(GL_TEXTURE_2D_ARRAY, GL_TEXTURE_WRAP_T, GL_REPEAT);
   CheckGl("scene upload");
 
-  lighting_.has_sun = scene.has_sun;
-  lighting_.sun_direction = scene.sun_direction.normalized();
-  lighting_.sun_color = scene.sun_color;
-  lighting_.ambient = scene.ambient;
-  lighting_.lights = scene.lights;
-  lighting_.sky_zenith = scene.sky_zenith;
-  lighting_.sky_horizon = scene.sky_horizon;
-  lighting_.cloud_cover = scene.cloud_cover;
-  lighting_.cloud_offset = scene.cloud_offset;
   if (scene.has_sun && options_.shadows) RenderShadowMap(scene);
+  SetSceneUniforms(scene);
+}
+
+void GlRenderer::SetSceneUniforms(const Scene& scene) {
+  // What does not change between frames is set once: programs keep their uniforms.
+  const Eigen::Vector3f sun = scene.sun_direction.normalized();
+  glUseProgram(sky_program_);
+  glUniform3fv(Loc(sky_program_, "u_zenith"), 1, scene.sky_zenith.data());
+  glUniform3fv(Loc(sky_program_, "u_horizon"), 1, scene.sky_horizon.data());
+  glUniform3fv(Loc(sky_program_, "u_sun_direction"), 1, sun.data());
+  glUniform1i(Loc(sky_program_, "u_use_sun"), scene.has_sun ? 1 : 0);
+  glUniform1f(Loc(sky_program_, "u_cloud_cover"), scene.cloud_cover);
+  glUniform2fv(Loc(sky_program_, "u_cloud_offset"), 1, scene.cloud_offset.data());
+  glUseProgram(program_);
+  glUniformMatrix4fv(Loc(program_, "u_light_from_world"), 1, GL_FALSE, light_from_world_.data());
+  glUniform1i(Loc(program_, "u_textures"), 0);
+  glUniform1i(Loc(program_, "u_shadow_map"), 1);
+  glUniform1i(Loc(program_, "u_use_sun"), scene.has_sun ? 1 : 0);
+  glUniform1i(Loc(program_, "u_use_shadow"), shadow_texture_ != 0 ? 1 : 0);
+  glUniform3fv(Loc(program_, "u_sun_direction"), 1, sun.data());
+  glUniform3fv(Loc(program_, "u_sun_color"), 1, scene.sun_color.data());
+  glUniform3fv(Loc(program_, "u_ambient"), 1, scene.ambient.data());
+  const int num_lights = static_cast<int>(scene.lights.size());
+  glUniform1i(Loc(program_, "u_num_lights"), num_lights);
+  for (int i = 0; i < num_lights; ++i) {
+    const std::string index = "[" + std::to_string(i) + "]";
+    glUniform3fv(Loc(program_, ("u_light_position" + index).c_str()), 1, scene.lights[i].position.data());
+    glUniform3fv(Loc(program_, ("u_light_color" + index).c_str()), 1, scene.lights[i].color.data());
+  }
+  CheckGl("scene uniforms");
 }
 
 GlRenderer::~GlRenderer() {
@@ -311,7 +332,7 @@ void GlRenderer::RenderShadowMap(const Scene& scene) {
   const Eigen::Vector3f centre = box.center();
   const float radius = 0.5f * box.diagonal().norm() + 1.0f;
   // Orthographic view from the sun: z axis towards the scene.
-  const Eigen::Vector3f forward = -lighting_.sun_direction;
+  const Eigen::Vector3f forward = -scene.sun_direction.normalized();
   Eigen::Vector3f up = std::abs(forward.z()) > 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitZ();
   const Eigen::Vector3f right = forward.cross(up).normalized();
   up = right.cross(forward);
@@ -426,13 +447,7 @@ RenderedFrame GlRenderer::Render(const Intrinsics& K, const Eigen::Matrix4d& wor
   glUniformMatrix3fv(Loc(sky_program_, "u_world_from_cam_rotation"), 1, GL_FALSE, rotation.data());
   glUniform4f(Loc(sky_program_, "u_intrinsics"), static_cast<float>(K.fx), static_cast<float>(K.fy),
               static_cast<float>(K.cx), static_cast<float>(K.cy));
-  glUniform3fv(Loc(sky_program_, "u_zenith"), 1, lighting_.sky_zenith.data());
-  glUniform3fv(Loc(sky_program_, "u_horizon"), 1, lighting_.sky_horizon.data());
-  glUniform3fv(Loc(sky_program_, "u_sun_direction"), 1, lighting_.sun_direction.data());
-  glUniform1i(Loc(sky_program_, "u_use_sun"), lighting_.has_sun ? 1 : 0);
   glUniform3fv(Loc(sky_program_, "u_gain"), 1, gain.data());
-  glUniform1f(Loc(sky_program_, "u_cloud_cover"), lighting_.cloud_cover);
-  glUniform2fv(Loc(sky_program_, "u_cloud_offset"), 1, lighting_.cloud_offset.data());
   glBindVertexArray(empty_vao_);
   glDrawArrays(GL_TRIANGLES, 0, 3);
 
@@ -444,26 +459,11 @@ RenderedFrame GlRenderer::Render(const Intrinsics& K, const Eigen::Matrix4d& wor
   glUseProgram(program_);
   glUniformMatrix4fv(Loc(program_, "u_cam_from_world"), 1, GL_FALSE, cam_from_world_f.data());
   glUniformMatrix4fv(Loc(program_, "u_clip_from_cam"), 1, GL_FALSE, clip_f.data());
-  glUniformMatrix4fv(Loc(program_, "u_light_from_world"), 1, GL_FALSE, light_from_world_.data());
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D_ARRAY, texture_);
-  glUniform1i(Loc(program_, "u_textures"), 0);
   glActiveTexture(GL_TEXTURE1);
   glBindTexture(GL_TEXTURE_2D, shadow_texture_);
-  glUniform1i(Loc(program_, "u_shadow_map"), 1);
   glActiveTexture(GL_TEXTURE0);
-  glUniform1i(Loc(program_, "u_use_sun"), lighting_.has_sun ? 1 : 0);
-  glUniform1i(Loc(program_, "u_use_shadow"), shadow_texture_ != 0 ? 1 : 0);
-  glUniform3fv(Loc(program_, "u_sun_direction"), 1, lighting_.sun_direction.data());
-  glUniform3fv(Loc(program_, "u_sun_color"), 1, lighting_.sun_color.data());
-  glUniform3fv(Loc(program_, "u_ambient"), 1, lighting_.ambient.data());
-  const int num_lights = static_cast<int>(lighting_.lights.size());
-  glUniform1i(Loc(program_, "u_num_lights"), num_lights);
-  for (int i = 0; i < num_lights; ++i) {
-    const std::string index = "[" + std::to_string(i) + "]";
-    glUniform3fv(Loc(program_, ("u_light_position" + index).c_str()), 1, lighting_.lights[i].position.data());
-    glUniform3fv(Loc(program_, ("u_light_color" + index).c_str()), 1, lighting_.lights[i].color.data());
-  }
   glUniform3fv(Loc(program_, "u_camera_position"), 1, camera_position.data());
   glUniform3fv(Loc(program_, "u_gain"), 1, gain.data());
   glUniform1f(Loc(program_, "u_vignette"), look.vignette);

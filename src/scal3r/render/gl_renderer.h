@@ -64,6 +64,7 @@ class GlRenderer {
  private:
   void EnsureTargets(int width, int height);
   void RenderShadowMap(const Scene& scene);
+  void SetSceneUniforms(const Scene& scene);
 
   RendererOptions options_;
   std::unique_ptr<EglContext> context_;
@@ -80,7 +81,6 @@ class GlRenderer {
     Eigen::AlignedBox3f box;
   };
   std::vector<Chunk> chunks_;
-  Scene lighting_;  // the scene's lights and sky (no geometry kept)
   Eigen::Matrix4f light_from_world_ = Eigen::Matrix4f::Identity();
   std::vector<uint8_t> rgba_;
 };

@@ -19,7 +19,7 @@ using Box2 = Eigen::AlignedBox2d;
 // Texture registry of one world: procedural textures by (kind, variant), photographs by index.
 class Textures {
  public:
-  Textures(Scene* scene, const WorldOptions& o, World* world) : scene_(scene), options_(o), rng_(o.seed * 7 + 11) {
+  Textures(Scene* scene, const WorldOptions& o, World* world) : scene_(scene), options_(o) {
     scene_->texture_size = o.texture_size;
     if (o.photo_textures) photos_ = FindPhotoTextures(o.photo_dir);
     world_ = world;
@@ -44,7 +44,6 @@ class Textures {
     world_->photo_files.push_back(photos_[index].string());
     return photo_ids_[index] = static_cast<int>(scene_->textures.size()) - 1;
   }
-  bool has_photos() const { return !photos_.empty(); }
   int Add(Texture t) {
     scene_->textures.push_back(std::move(t));
     return static_cast<int>(scene_->textures.size()) - 1;
@@ -53,7 +52,6 @@ class Textures {
  private:
   Scene* scene_;
   WorldOptions options_;
-  SplitMix64 rng_;
   World* world_;
   std::vector<std::filesystem::path> photos_;
   std::map<std::pair<int, int>, int> ids_;
