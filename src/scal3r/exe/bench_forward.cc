@@ -2,7 +2,6 @@
 // with random weights, for the tiny, 224-linear and 512-DPT configurations, next to the sgemm
 // GFLOP/s measured in the same process (the yardstick to compare machines and builds).
 #include <cstdio>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -17,6 +16,7 @@
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace {
@@ -69,14 +69,6 @@ double SgemmGflops(const torch::Device& device) {
   return 2.0 * n * n * n * reps / timer.ElapsedSeconds() / 1e9;
 }
 
-std::vector<std::string> SplitList(const std::string& list) {
-  std::vector<std::string> out;
-  std::stringstream ss(list);
-  std::string item;
-  while (std::getline(ss, item, ',')) out.push_back(item);
-  return out;
-}
-
 // STream3R / Scal3R-STream3R: "tiny" (the parity fixture's configuration at 56x84) and "518"
 // (the released model, 1.22 B parameters, at 518x392), with up to 4 references per frame.
 int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device& device, double gflops) {
@@ -87,7 +79,7 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
   json["device"] = options.device;
   json["threads"] = options.threads;
   json["sgemm_gflops"] = gflops;
-  for (const std::string& name : SplitList(options.configs.empty() ? "tiny,518" : options.configs)) {
+  for (const std::string& name : SplitString(options.configs.empty() ? "tiny,518" : options.configs, ',')) {
     nn::Stream3rConfig c;  // full size
     int64_t height = 392, width = 518;
     int frames = 2;
@@ -215,7 +207,7 @@ int BenchForward(const BenchForwardOptions& options) {
   json["device"] = options.device;
   json["threads"] = options.threads;
   json["sgemm_gflops"] = gflops;
-  const std::vector<std::string> wanted = SplitList(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs);
+  const std::vector<std::string> wanted = SplitString(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs, ',');
   for (const std::string& name : wanted) {
     const BenchConfig* config = nullptr;
     for (const BenchConfig& c : Configs()) {

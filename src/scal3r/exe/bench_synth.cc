@@ -3,7 +3,6 @@
 // measured in the same run: the same renderer drawing a scene of two triangles (clear, sky pass,
 // read-back: the fixed cost of a frame).
 #include <cstdio>
-#include <sstream>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -15,30 +14,20 @@
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 
 int BenchSynth(const BenchSynthOptions& options) {
-  std::vector<std::string> worlds, sizes;
-  for (std::stringstream ss(options.worlds); ss.good();) {
-    std::string w;
-    std::getline(ss, w, ',');
-    if (!w.empty()) worlds.push_back(w);
-  }
-  for (std::stringstream ss(options.sizes); ss.good();) {
-    std::string s;
-    std::getline(ss, s, ',');
-    if (!s.empty()) sizes.push_back(s);
-  }
   nlohmann::ordered_json results = nlohmann::ordered_json::array();
   std::string gl;
   std::printf("scal3r bench synth: frames/s with colour + depth read back\n");
   std::printf("%-8s %-9s %9s %10s %10s %12s %10s\n", "world", "size", "triangles", "clean/s", "full/s", "baseline/s",
               "clean/base");
-  for (const std::string& size : sizes) {
+  for (const std::string& size : SplitString(options.sizes, ',')) {
+    if (size.empty()) continue;
     int w = 0, h = 0;
-    char x = 0;
-    SCAL3R_THROW_CHECK(std::sscanf(size.c_str(), "%d%c%d", &w, &x, &h) == 3 && x == 'x') << "bad size '" << size << "'";
+    SCAL3R_THROW_CHECK(ParseWxH(size, &w, &h)) << "--sizes: '" << size << "' is not WxH";
     const int frames = options.frames > 0 ? options.frames : (w * h < 200000 ? 300 : 60);
     // Baseline: two triangles far away.
     render::Scene tiny;
@@ -55,7 +44,8 @@ int BenchSynth(const BenchSynthOptions& options) {
     Timer timer;
     for (int i = 0; i < frames; ++i) base_renderer.Render(K, Eigen::Matrix4d::Identity());
     const double base_fps = frames / timer.ElapsedSeconds();
-    for (const std::string& world : worlds) {
+    for (const std::string& world : SplitString(options.worlds, ',')) {
+      if (world.empty()) continue;
       render::SynthOptions o;
       o.world.kind = world;
       o.world.seed = 1;

@@ -1,7 +1,6 @@
 // scal3r bench train: training steps of the relative-pose tokens (random weights, random targets)
 // per configuration, against the inference forward of the same batch measured in the same run.
 #include <cstdio>
-#include <sstream>
 
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
@@ -12,6 +11,7 @@
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 
@@ -25,9 +25,7 @@ int BenchTrain(const BenchTrainOptions& options) {
   nlohmann::ordered_json json;
   json["device"] = options.device;
   json["threads"] = options.threads;
-  std::stringstream ss(options.configs);
-  std::string name;
-  while (std::getline(ss, name, ',')) {
+  for (const std::string& name : SplitString(options.configs, ',')) {
     std::string model_string;
     int64_t H = 0, W = 0;
     bool tiny_dpt = false;

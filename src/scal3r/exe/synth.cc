@@ -8,11 +8,10 @@
 #include <nlohmann/json.hpp>
 
 #include "scal3r/exe/command.h"
-#include "scal3r/exe/bench_synth.h"
 #include "scal3r/render/synth.h"
-#include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 
@@ -56,12 +55,7 @@ int RunSynth(int argc, char** argv) {
       }
       o = render::SynthOptionsFromJson(j, config);
     } else {
-      int w = 0, h = 0;
-      char x = 0, tail = 0;
-      SCAL3R_THROW_CHECK(std::sscanf(size.c_str(), "%d%c%d%c", &w, &x, &h, &tail) == 3 && x == 'x')
-          << "--size must be WxH (got '" << size << "')";
-      o.width = w;
-      o.height = h;
+      SCAL3R_THROW_CHECK(ParseWxH(size, &o.width, &o.height)) << "--size must be WxH (got '" << size << "')";
       o.path.seed = o.world.seed;
       o.shadows = !no_shadows;
       o.photometric_jitter = !no_jitter;

@@ -2,7 +2,6 @@
 #include <unistd.h>
 
 #include <cstdio>
-#include <regex>
 #include <string>
 #include <thread>
 
@@ -12,6 +11,7 @@
 #include "scal3r/exe/command.h"
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 
@@ -71,11 +71,10 @@ int RunTrain(int argc, char** argv) {
   return RunGuarded([&] {
     if (!resolutions.empty()) {
       o.data.resolutions.clear();
-      const std::regex wxh(R"((\d+)x(\d+))");
       for (const std::string& r : resolutions) {
-        std::smatch m;
-        SCAL3R_THROW_CHECK(std::regex_match(r, m, wxh)) << "--resolution '" << r << "' is not WxH (e.g. 512x384)";
-        o.data.resolutions.emplace_back(std::stoi(m[1]), std::stoi(m[2]));
+        int w = 0, h = 0;
+        SCAL3R_THROW_CHECK(ParseWxH(r, &w, &h)) << "--resolution '" << r << "' is not WxH (e.g. 512x384)";
+        o.data.resolutions.emplace_back(w, h);
       }
     }
     SCAL3R_THROW_CHECK(o.resume || !o.init.empty()) << "--init is required (or --resume)";

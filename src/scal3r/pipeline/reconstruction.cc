@@ -161,32 +161,39 @@ struct RunBackbone {
   int size = 0;  // preprocessing size (long side)
 };
 
-RunBackbone LoadRunBackbone(const ReconstructionOptions& o, const torch::Device& device) {
+// The backbone's name (from the checkpoint's keys) and its checked input size; cheap, so that bad
+// options fail before the model is loaded.
+RunBackbone ResolveRunBackbone(const ReconstructionOptions& o) {
   RunBackbone b;
   b.name = ResolveBackbone(o);
-  const bool is_stream3r = b.name == "stream3r";
-  b.size = o.size > 0 ? o.size : (is_stream3r ? 518 : 512);
-  if (is_stream3r) {
+  b.size = o.size > 0 ? o.size : (b.name == "stream3r" ? 518 : 512);
+  if (b.name == "stream3r") {
     SCAL3R_THROW_CHECK(b.size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << b.size << ")";
+  } else {
+    SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
+  }
+  return b;
+}
+
+void LoadRunBackbone(const ReconstructionOptions& o, const torch::Device& device, RunBackbone* b) {
+  if (b->name == "stream3r") {
     nn::Stream3rLoadOptions load;
     load.device = device;
     load.config_json = o.model_config;
     nn::LoadedStream3r model = nn::LoadStream3r(o.weights, load);
     nn::Stream3rStreamOptions stream;
     stream.window = o.cache_window;
-    b.backbone = std::make_shared<nn::Stream3rBackbone>(model.model, stream);
-    b.model_string = "STream3R(embed_dim=" + std::to_string(model.config.embed_dim) +
-                     ", depth=" + std::to_string(model.config.depth) +
-                     ", use_rel_pose_prompt=" + (model.config.rel_pose ? "True" : "False") + ")";
+    b->backbone = std::make_shared<nn::Stream3rBackbone>(model.model, stream);
+    b->model_string = "STream3R(embed_dim=" + std::to_string(model.config.embed_dim) +
+                      ", depth=" + std::to_string(model.config.depth) +
+                      ", use_rel_pose_prompt=" + (model.config.rel_pose ? "True" : "False") + ")";
   } else {
-    SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
     nn::Cut3rLoadOptions load;
     load.device = device;
     nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
-    b.backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
-    b.model_string = model.model_string;
+    b->backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
+    b->model_string = model.model_string;
   }
-  return b;
 }
 
 // Source frames -> the backbone's input: its preprocessing, one size for every frame, the
@@ -293,9 +300,11 @@ class RunOutputWriter {
                         {"keyframe", r.keyframe.is_keyframe}});
   }
 
-  // `poses` has one pose per view; `frame_hw` the preprocessed size.
+  // `poses` has one pose per view; `frame_hw` the preprocessed size. The run's time (`total`) is
+  // read once the point cloud is written.
   void Finish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes, bool stamps_from_names,
-              const nlohmann::ordered_json& options, std::array<int, 2> frame_hw, ReconstructionSummary* summary) {
+              const nlohmann::ordered_json& options, std::array<int, 2> frame_hw, const Timer& total,
+              ReconstructionSummary* summary) {
     partial_trajectory_.close();
     partial_keyframes_.close();
     Trajectory trajectory;
@@ -324,6 +333,7 @@ class RunOutputWriter {
     WritePly(o_.out / "points.ply", cloud);
     summary->points = static_cast<int64_t>(cloud.size());
     summary->keyframes = static_cast<int64_t>(keyframes.size());
+    summary->seconds = total.ElapsedSeconds();
     nlohmann::ordered_json report;
     report["options"] = options;
     report["summary"] = {{"frames", summary->frames}, {"views", summary->views}, {"keyframes", summary->keyframes},
@@ -371,10 +381,11 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
                                         const std::function<void(int64_t, int64_t)>& progress) {
   SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
   SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  RunBackbone b = ResolveRunBackbone(o);
   const Timer total;
-  const torch::Device device(o.device);
-  const RunBackbone b = LoadRunBackbone(o, device);
   auto source = OpenReconstructionInput(o);
+  const torch::Device device(o.device);
+  LoadRunBackbone(o, device, &b);
   bool relative_pose = o.relative_pose;
   if (!b.backbone->has_relative_pose() && relative_pose) {
     spdlog::warn("{}: a {} checkpoint without relative-pose queries; using its absolute poses",
@@ -419,10 +430,9 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   // Final poses: the optimised graph, the chain (PGO off) or the backbone's own poses.
   std::vector<Rigid3d> poses = pipeline.Finalize();
   if (!relative_pose) poses = absolute;
-  summary.seconds = total.ElapsedSeconds();
   writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
                 OptionsReport(o, b, relative_pose, pipeline_options.enable_loop_closure),
-                {preprocessor.height(), preprocessor.width()}, &summary);
+                {preprocessor.height(), preprocessor.width()}, total, &summary);
   return summary;
 }
 

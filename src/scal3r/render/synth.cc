@@ -14,6 +14,7 @@
 #include "scal3r/render/random.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace render {
@@ -176,12 +177,7 @@ SynthOptions ParseSynthSpec(const std::string& spec) {
       } else if (key == "frames") {
         o.path.frames = static_cast<int64_t>(number());
       } else if (key == "size") {
-        int w = 0, h = 0;
-        char x = 0, tail = 0;
-        SCAL3R_THROW_CHECK(std::sscanf(value.c_str(), "%d%c%d%c", &w, &x, &h, &tail) == 3 && x == 'x')
-            << spec << ": 'size' must be WxH (got '" << value << "')";
-        o.width = w;
-        o.height = h;
+        SCAL3R_THROW_CHECK(ParseWxH(value, &o.width, &o.height)) << spec << ": 'size' must be WxH (got '" << value << "')";
       } else if (key == "route") {
         o.path.route = value;
       } else if (key == "fps") {

@@ -116,15 +116,14 @@ Cut3rLoss Cut3rTrainingLoss(const std::vector<BackboneTarget>& targets, const st
 
   // Pose (section 3.3): targets ref_from_cam, translation by the point scale.
   const torch::Tensor mask = torch::logical_and(s > 1e-3, s_hat > 1e-3);  // [B]
-  torch::Tensor t_err, q_err;
+  std::vector<torch::Tensor> t_errs, q_errs;  // [B] per view
   for (size_t i = 0; i < N; ++i) {
     const torch::Tensor target = PoseEncoding(torch::matmul(ref_from_world, targets[i].camera_pose));
     const torch::Tensor& pred = preds[i].camera_pose;
-    const auto te = (pred.slice(1, 0, 3) / s_hat.unsqueeze(1) - target.slice(1, 0, 3) / s.unsqueeze(1)).norm(2, -1);
-    const auto qe = (pred.slice(1, 3, 7) - target.slice(1, 3, 7)).norm(2, -1);
-    t_err = t_err.defined() ? torch::cat({t_err, te.unsqueeze(1)}, 1) : te.unsqueeze(1);
-    q_err = q_err.defined() ? torch::cat({q_err, qe.unsqueeze(1)}, 1) : qe.unsqueeze(1);
+    t_errs.push_back((pred.slice(1, 0, 3) / s_hat.unsqueeze(1) - target.slice(1, 0, 3) / s.unsqueeze(1)).norm(2, -1));
+    q_errs.push_back((pred.slice(1, 3, 7) - target.slice(1, 3, 7)).norm(2, -1));
   }
+  const torch::Tensor t_err = torch::stack(t_errs, 1), q_err = torch::stack(q_errs, 1);  // [B, N]
   if (mask.any().item<bool>()) {
     out.pose = t_err.index({mask}).mean() + q_err.index({mask}).mean();
   } else {
