@@ -84,6 +84,88 @@ TEST_F(SynthCliTest, TartanAirLayoutTrainsUnchanged) {
   EXPECT_TRUE(report.dump().find("nan") == std::string::npos) << report.dump();
 }
 
+// The embedded model's recipe end to end on a clone without ../shared: a backbone from scratch on
+// synthetic worlds (validated on a held-out one), resumed, then the relative-pose stage on the
+// frozen result, then `scal3r run` with the trained file.
+TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
+  const auto data = dir_ / "train_world", val = dir_ / "val_world";
+  auto r = testing::RunScal3r({"synth", "--world", "indoor", "--seed", "3", "--frames", "24", "--size", "96x64",
+                               "--layout", "tartanair", "--out", data.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = testing::RunScal3r({"synth", "--world", "outdoor", "--seed", "4", "--frames", "12", "--size", "96x64",
+                          "--layout", "tartanair", "--out", val.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string tiny =
+      "ARCroco3DStereo(ARCroco3DStereoConfig(state_size=16, state_pe='2d', pos_embed='RoPE100', rgb_head=False, "
+      "pose_head=True, head_type='linear', output_mode='pts3d+pose', enc_embed_dim=32, enc_depth=2, enc_num_heads=2, "
+      "dec_embed_dim=32, dec_depth=2, dec_num_heads=2, state_dec_num_heads=2, local_mem_size=8, ray_enc_depth=0, "
+      "patch_size=8))";
+  const auto bb = dir_ / "backbone";
+  const std::vector<std::string> common = {"--data", data.string(), "--val-data", val.string(), "--val-batches", "1",
+                                           "--resolution", "64x48", "--batch", "2", "--samples-per-epoch", "8",
+                                           "--epochs", "2", "--warmup-epochs", "0.5", "--lr", "1e-3", "--threads", "2",
+                                           "--workers", "1", "--seed", "5"};
+  auto args = std::vector<std::string>{"train", "--stage", "backbone", "--model", tiny, "--out", bb.string(),
+                                       "--max-steps", "3"};
+  args.insert(args.end(), common.begin(), common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("validation depth AbsRel"), std::string::npos) << r.out;
+  args = {"train", "--stage", "backbone", "--resume", "--out", bb.string(), "--max-steps", "5"};
+  args.insert(args.end(), common.begin(), common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto report = nlohmann::json::parse(ReadFileToString(bb / "train.json"));
+  EXPECT_EQ(report.at("summary").at("steps").get<int>(), 5);
+  EXPECT_EQ(report.at("summary").at("steps_this_run").get<int>(), 2);
+  const auto eval = report.at("summary").at("final_eval");
+  EXPECT_GT(eval.at("abs_rel").get<double>(), 0.0);
+  EXPECT_GT(eval.at("delta1").get<double>(), 0.0);
+  EXPECT_LE(eval.at("delta1").get<double>(), 1.0);
+  EXPECT_EQ(report.at("model_string").get<std::string>(), tiny);
+  // log.jsonl: 5 steps with the backbone's terms, and validations before, after the first run and at the end.
+  int steps = 0, evals = 0;
+  std::ifstream log(bb / "log.jsonl");
+  for (std::string line; std::getline(log, line);) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("eval")) {
+      ++evals;
+    } else {
+      ++steps;
+      EXPECT_TRUE(j.contains("points") && j.contains("pose")) << line;
+    }
+  }
+  EXPECT_EQ(steps, 5);
+  EXPECT_EQ(evals, 3);
+  // A relpose checkpoint cannot be resumed as a backbone one and vice versa.
+  args = {"train", "--stage", "relpose", "--resume", "--out", bb.string(), "--max-steps", "6"};
+  args.insert(args.end(), common.begin(), common.end());
+  r = testing::RunScal3r(args, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--stage backbone checkpoint"), std::string::npos) << r.err;
+  // The relative-pose stage on the frozen backbone, then a run with the result.
+  const auto rp = dir_ / "relpose";
+  args = {"train", "--stage", "relpose", "--init", (bb / "model.safetensors").string(), "--out", rp.string(),
+          "--max-steps", "2"};
+  args.insert(args.end(), common.begin(), common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=6&size=96x64", "--weights",
+                          (rp / "model.safetensors").string(), "--size", "224", "--out", (dir_ / "run").string(),
+                          "--threads", "2"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(CountLines(dir_ / "run" / "trajectory.tum"), 6);
+  // Bad input is named.
+  r = testing::RunScal3r({"train", "--stage", "backbone", "--model", "w4096-huge", "--data", data.string(), "--out",
+                          (dir_ / "bad").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("w4096-huge"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "bad"));
+  r = testing::RunScal3r({"train", "--model", "w128-d4-p8", "--data", data.string(), "--out", (dir_ / "bad").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--stage backbone"), std::string::npos) << r.err;
+}
+
 TEST_F(SynthCliTest, MissingEglIsNamedAndWritesNothing) {
   // GLVND finds no EGL vendor: what a machine without libegl-mesa0 sees.
   ::setenv("__EGL_VENDOR_LIBRARY_FILENAMES", (dir_ / "no_vendor.json").c_str(), 1);

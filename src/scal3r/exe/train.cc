@@ -1,4 +1,6 @@
-// scal3r train: fine-tuning of Scal3R's relative-pose tokens on TartanAir (train/training_run.h).
+// scal3r train: Scal3R's relative-pose tokens on a frozen backbone (--stage relpose), or a CUT3R
+// backbone with CUT3R's own objective, from scratch or a checkpoint (--stage backbone), on
+// TartanAir folders (train/training_run.h).
 #include <unistd.h>
 
 #include <cstdio>
@@ -9,6 +11,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/exe/command.h"
+#include "scal3r/train/backbone_training.h"
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
@@ -16,16 +19,34 @@
 namespace scal3r {
 
 int RunTrain(int argc, char** argv) {
-  CLI::App app("Train Scal3R's relative-pose tokens on TartanAir (frozen CUT3R backbone).", "scal3r train");
+  CLI::App app("Train on TartanAir folders (scal3r synth --layout tartanair writes them): Scal3R's relative-pose "
+                "tokens on a frozen CUT3R backbone (--stage relpose), or a CUT3R backbone with CUT3R's own objective "
+                "(--stage backbone, from --init or from scratch with --model).", "scal3r train");
   train::TrainingRunOptions o;
+  std::string stage = "relpose";
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::vector<std::string> resolutions;
   bool no_augment = false, no_jitter = false;
   int log_every = 1;
+  double max_minutes = 0.0;
   app.add_option("--data", o.data.roots, "TartanAir folders (original layout or preprocess_tartanair.py's); "
                  "every sequence below them is used")->required();
+  app.add_option("--stage", stage, "relpose: the relative-pose tokens on a frozen backbone; backbone: every CUT3R "
+                 "tensor the image-only objective reaches (full BPTT over the views)")
+      ->check(CLI::IsMember({"relpose", "backbone"}))->capture_default_str();
   app.add_option("--init", o.init, "Initial checkpoint: Scal3R-CUT3R, or plain CUT3R (relative-pose tensors are "
                  "then initialised)");
+  app.add_option("--model", o.model, "--stage backbone from scratch: a preset (" +
+                 JoinStrings(train::BackbonePresetNames(), ", ") + ") or a CUT3R model string");
+  app.add_flag("--freeze-encoder", o.freeze_encoder, "--stage backbone: keep the image encoder as loaded (the "
+               "reference's later stages)");
+  app.add_flag("--metric", o.metric, "--stage backbone: the data is metric (the prediction keeps the GT scale); "
+               "default: scale-invariant");
+  app.add_option("--val-data", o.val_roots, "Held-out TartanAir folders for validation (loss, and depth AbsRel / "
+                 "delta1 for the backbone)");
+  app.add_option("--val-batches", o.val_batches, "Validation batches")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--eval-every", o.eval_every, "Steps between validations (0: before and after only)")
+      ->check(CLI::NonNegativeNumber);
   app.add_option("--out", o.out, "Output folder (checkpoint.safetensors, model.safetensors, log.jsonl, train.json)")
       ->required();
   app.add_flag("--resume", o.resume, "Continue from OUT/checkpoint.safetensors (--init defaults to OUT/model.safetensors)");
@@ -54,6 +75,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--seed", o.loader.seed, "Seed of sampling, augmentation and new tensors")->capture_default_str();
   app.add_option("--max-steps", o.max_steps, "Stop after this many steps in total (0: all epochs)")
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--max-minutes", max_minutes, "Stop and save after this many minutes of training in this run "
+                 "(0: no limit); --resume continues")->check(CLI::NonNegativeNumber);
   app.add_option("--save-every", o.save_every, "Steps between checkpoints (0: every epoch and at the end)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--log-every", log_every, "Print every n-th step")->check(CLI::PositiveNumber);
@@ -66,9 +89,11 @@ int RunTrain(int argc, char** argv) {
     no_jitter = true;
   }
   o.data.color_jitter = !no_jitter;
+  o.max_seconds = max_minutes * 60.0;
   o.data.sampler.allow_repeat = !no_repeat;
   torch::set_num_threads(threads);
   return RunGuarded([&] {
+    o.stage = train::ParseTrainStage(stage);
     if (!resolutions.empty()) {
       o.data.resolutions.clear();
       for (const std::string& r : resolutions) {
@@ -77,13 +102,27 @@ int RunTrain(int argc, char** argv) {
         o.data.resolutions.emplace_back(w, h);
       }
     }
-    SCAL3R_THROW_CHECK(o.resume || !o.init.empty()) << "--init is required (or --resume)";
+    SCAL3R_THROW_CHECK(o.resume || !o.init.empty() || !o.model.empty())
+        << "--init is required (or --resume; or --model for --stage backbone)";
+    const bool backbone = o.stage == train::TrainStage::kBackbone;
     const train::TrainingRunSummary s = train::RunTraining(o, [&](const train::StepReport& r) {
       if (r.step % log_every != 0) return;
-      std::fprintf(stderr, "[scal3r train] epoch %lld it %lld step %lld  loss %.5f (t %.4f, R %.4f)  lr %.3g  |g| %.3g  %.2f samples/s\n",
-                   static_cast<long long>(r.epoch), static_cast<long long>(r.iteration), static_cast<long long>(r.step),
-                   r.stats.loss, r.stats.trans, r.stats.rot, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
+      if (backbone) {
+        std::fprintf(stderr, "[scal3r train] epoch %lld it %lld step %lld  loss %.5f (points %.4f, pose %.4f, rgb %.4f)  "
+                     "lr %.3g  |g| %.3g  %.2f samples/s\n",
+                     static_cast<long long>(r.epoch), static_cast<long long>(r.iteration), static_cast<long long>(r.step),
+                     r.stats.loss, r.stats.points, r.stats.pose, r.stats.rgb, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
+      } else {
+        std::fprintf(stderr, "[scal3r train] epoch %lld it %lld step %lld  loss %.5f (t %.4f, R %.4f)  lr %.3g  |g| %.3g  "
+                     "%.2f samples/s\n",
+                     static_cast<long long>(r.epoch), static_cast<long long>(r.iteration), static_cast<long long>(r.step),
+                     r.stats.loss, r.stats.trans, r.stats.rot, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
+      }
     });
+    if (backbone) {
+      std::printf("scal3r train: validation depth AbsRel %.4f -> %.4f, delta1 %.4f -> %.4f\n", s.initial_eval.abs_rel,
+                  s.final_eval.abs_rel, s.initial_eval.delta1, s.final_eval.delta1);
+    }
     std::printf("scal3r train: %lld steps (%lld this run), eval loss %.5f -> %.5f, %.2f samples/s, %.1f s\n"
                 "  outputs in %s: checkpoint.safetensors (resume), model.safetensors (scal3r run --weights), "
                 "log.jsonl, train.json\n",

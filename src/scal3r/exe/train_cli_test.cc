@@ -87,12 +87,23 @@ TEST_F(TrainCliTest, LowersTheLossResumesAndRuns) {
   EXPECT_EQ(s["steps"].get<int>(), 24);  // 6 epochs x 4 batches
   EXPECT_LT(s["final_eval_loss"].get<double>(), 0.7 * s["initial_eval_loss"].get<double>()) << s.dump();
   EXPECT_GT(s["samples_per_s"].get<double>(), 0.0);
-  // One log line per step, with the learning-rate schedule (warm-up, then decreasing).
+  // One log line per step, with the learning-rate schedule (warm-up, then decreasing), and the
+  // validation before and after.
   std::ifstream log(dir_ / "full" / "log.jsonl");
   std::string line;
-  std::vector<double> lr;
-  while (std::getline(log, line)) lr.push_back(nlohmann::json::parse(line)["lr"].get<double>());
+  std::vector<double> lr, evals;
+  while (std::getline(log, line)) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("eval")) {
+      evals.push_back(j["eval"]["loss"].get<double>());
+    } else {
+      lr.push_back(j["lr"].get<double>());
+    }
+  }
   ASSERT_EQ(lr.size(), 24u);
+  ASSERT_EQ(evals.size(), 2u);
+  EXPECT_DOUBLE_EQ(evals[0], s["initial_eval_loss"].get<double>());
+  EXPECT_DOUBLE_EQ(evals[1], s["final_eval_loss"].get<double>());
   EXPECT_LT(lr[0], lr[3]);
   EXPECT_GT(lr[4], lr[23]);
   // Interrupted after 10 steps, then resumed: the same final weights, bit for bit.

@@ -258,6 +258,23 @@ PreprocessedImage PreprocessLikeStream3r(const RgbImage& image, int size, bool c
   return out;
 }
 
+PreprocessedImage PreprocessToSize(const RgbImage& image, int width, int height) {
+  SCAL3R_THROW_CHECK(width > 0 && height > 0) << "network input size " << width << "x" << height << " is not positive";
+  SCAL3R_THROW_CHECK(image.width > 0 && image.height > 0) << "empty image";
+  const double scale = std::max(static_cast<double>(width) / image.width, static_cast<double>(height) / image.height);
+  PreprocessedImage out;
+  out.filter = scale < 1.0 ? PilFilter::kLanczos : PilFilter::kBicubic;
+  out.resized_width = std::max(width, static_cast<int>(std::lround(image.width * scale)));
+  out.resized_height = std::max(height, static_cast<int>(std::lround(image.height * scale)));
+  const RgbImage resized = ResizeLikePillow(image, out.resized_width, out.resized_height, out.filter);
+  out.crop_left = (out.resized_width - width) / 2;
+  out.crop_top = (out.resized_height - height) / 2;
+  out.crop_right = out.crop_left + width;
+  out.crop_bottom = out.crop_top + height;
+  out.image = Crop(resized, out.crop_left, out.crop_top, out.crop_right, out.crop_bottom);
+  return out;
+}
+
 std::vector<float> NormalizeToPlanes(const RgbImage& image) {
   const size_t n = static_cast<size_t>(image.width) * image.height;
   std::vector<float> planes(3 * n);

@@ -56,6 +56,12 @@ PreprocessedImage PreprocessLikeCut3r(const RgbImage& image, int size);
 // a centre crop (crop = true) or a Lanczos resize (crop = false, the reference's default).
 PreprocessedImage PreprocessLikeStream3r(const RgbImage& image, int size, bool crop);
 
+// A fixed network size (what a model trained at width x height reads, e.g. the embedded model):
+// resize so that the image covers width x height (Lanczos when shrinking, bicubic when
+// enlarging; the aspect ratio kept), then crop the centre. Throws scal3r::Error for a
+// non-positive size.
+PreprocessedImage PreprocessToSize(const RgbImage& image, int width, int height);
+
 // (x / 255 - 0.5) / 0.5 as a [3, H, W] float array (RGB planes).
 std::vector<float> NormalizeToPlanes(const RgbImage& image);
 

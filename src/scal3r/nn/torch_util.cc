@@ -1,6 +1,7 @@
 #include "scal3r/nn/torch_util.h"
 
 #include <cstring>
+#include <set>
 
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/util/logging.h"
@@ -64,6 +65,15 @@ TensorView ViewOfTensor(const torch::Tensor& tensor) {
   v.storage_numel = owned->numel();
   v.owner = owned;
   return v;
+}
+
+int64_t CountParameters(const torch::nn::Module& module) {
+  std::set<const void*> seen;
+  int64_t n = 0;
+  for (const auto& p : module.parameters(/*recurse=*/true)) {
+    if (seen.insert(p.unsafeGetTensorImpl()).second) n += p.numel();
+  }
+  return n;
 }
 
 }  // namespace nn

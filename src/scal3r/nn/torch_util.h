@@ -26,5 +26,8 @@ TensorView ViewOfTensor(const torch::Tensor& tensor);
 // Every tensor of a checkpoint file (see io/checkpoint.h), by key, as CPU tensors.
 std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& path);
 
+// Parameters of a module, each tensor once (weights two heads share count once).
+int64_t CountParameters(const torch::nn::Module& module);
+
 }  // namespace nn
 }  // namespace scal3r

@@ -18,6 +18,7 @@
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace {
@@ -159,6 +160,9 @@ struct RunBackbone {
   std::shared_ptr<nn::Backbone> backbone;
   std::string model_string;
   int size = 0;  // preprocessing size (long side)
+  // A model trained at one network size (metadata "scal3r_input" = "WxH", as `scal3r train` writes):
+  // every frame is resized and centre-cropped to it unless --size is given.
+  int input_width = 0, input_height = 0;
 };
 
 // The backbone's name (from the checkpoint's keys) and its checked input size; cheap, so that bad
@@ -171,6 +175,13 @@ RunBackbone ResolveRunBackbone(const ReconstructionOptions& o) {
     SCAL3R_THROW_CHECK(b.size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << b.size << ")";
   } else {
     SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
+    if (o.size == 0) {
+      for (const auto& [key, value] : LoadCheckpoint(o.weights).metadata) {
+        if (key != "scal3r_input") continue;
+        SCAL3R_THROW_CHECK(ParseWxH(value, &b.input_width, &b.input_height) && b.input_width > 0 && b.input_height > 0)
+            << o.weights.string() << ": metadata scal3r_input '" << value << "' is not WxH";
+      }
+    }
   }
   return b;
 }
@@ -200,8 +211,10 @@ void LoadRunBackbone(const ReconstructionOptions& o, const torch::Device& device
 // timestamp (TUM-style numeric file names carry it, else the frame index).
 class FramePreprocessor {
  public:
-  FramePreprocessor(bool stream3r, int size, bool crop, const torch::Device& device)
-      : stream3r_(stream3r), size_(size), crop_(crop), device_(device) {}
+  FramePreprocessor(bool stream3r, int size, bool crop, const torch::Device& device, int fixed_width = 0,
+                    int fixed_height = 0)
+      : stream3r_(stream3r), size_(size), crop_(crop), device_(device), fixed_width_(fixed_width),
+        fixed_height_(fixed_height) {}
 
   struct Input {
     PreprocessedImage pre;
@@ -210,7 +223,11 @@ class FramePreprocessor {
   };
   Input Prepare(const SourceFrame& frame) {
     Input in;
-    in.pre = stream3r_ ? PreprocessLikeStream3r(frame.image, size_, crop_) : PreprocessLikeCut3r(frame.image, size_);
+    if (fixed_width_ > 0) {
+      in.pre = PreprocessToSize(frame.image, fixed_width_, fixed_height_);
+    } else {
+      in.pre = stream3r_ ? PreprocessLikeStream3r(frame.image, size_, crop_) : PreprocessLikeCut3r(frame.image, size_);
+    }
     if (width_ < 0) {
       width_ = in.pre.image.width;
       height_ = in.pre.image.height;
@@ -241,6 +258,7 @@ class FramePreprocessor {
   int size_;
   bool crop_;
   torch::Device device_;
+  int fixed_width_, fixed_height_;
   int width_ = -1, height_ = -1;
   std::string first_name_;
   bool stamps_from_names_ = true;
@@ -362,7 +380,10 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
                                                                             : "auto";
   return {{"input", o.input.string()}, {"weights", o.weights.string()},
           {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
-          {"backbone", b.name}, {"size", b.size}, {"crop", o.crop},
+          {"backbone", b.name}, {"size", b.size},
+          {"network_input", b.input_width > 0 ? std::to_string(b.input_width) + "x" + std::to_string(b.input_height)
+                                              : std::string("backbone preprocessing")},
+          {"crop", o.crop},
           {"cache_window", o.cache_window}, {"kf_gate", gate}, {"frame_interval", o.frames.frame_interval},
           {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
@@ -406,7 +427,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   int64_t expected_views = expected_frames;
   if (o.reset_interval > 0) expected_views += expected_frames / o.reset_interval;
   OnlinePipeline pipeline(b.backbone, pipeline_options, expected_views, loop_model);
-  FramePreprocessor preprocessor(b.name == "stream3r", b.size, o.crop, device);
+  FramePreprocessor preprocessor(b.name == "stream3r", b.size, o.crop, device, b.input_width, b.input_height);
   RunOutputWriter writer(o);
 
   ReconstructionSummary summary;

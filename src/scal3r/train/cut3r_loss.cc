@@ -129,13 +129,14 @@ Cut3rLoss Cut3rTrainingLoss(const std::vector<BackboneTarget>& targets, const st
   } else {
     out.pose = torch::zeros({}, preds[0].camera_pose.options());
   }
-  // RGB (section 3.4).
+  // RGB (section 3.4); 0 for a model without an RGB head.
   torch::Tensor rgb;
   for (size_t i = 0; i < N; ++i) {
+    if (!preds[i].rgb.defined()) continue;
     const auto e = (preds[i].rgb - targets[i].img.permute({0, 2, 3, 1})).pow(2).mean();
     rgb = rgb.defined() ? rgb + e : e;
   }
-  out.rgb = rgb / static_cast<double>(N);
+  out.rgb = rgb.defined() ? rgb / static_cast<double>(N) : torch::zeros({}, preds[0].pts3d_self.options());
   out.total = out.conf_points + out.pose + out.rgb;
   out.gt_scale = s;
   out.pred_scale = s_hat;

@@ -29,7 +29,7 @@ struct BackbonePrediction {
   torch::Tensor pts3d_self, conf_self;    // [B, H, W, 3] camera frame, [B, H, W] (c > 1)
   torch::Tensor pts3d_other, conf_other;  // [B, H, W, 3] view 0's frame, [B, H, W]
   torch::Tensor camera_pose;              // [B, 7]: t (3), q (w, x, y, z), camera-to-view-0
-  torch::Tensor rgb;                      // [B, H, W, 3] in (-1, 1)
+  torch::Tensor rgb;                      // [B, H, W, 3] in (-1, 1); undefined: no RGB term
 };
 
 struct Cut3rLossOptions {

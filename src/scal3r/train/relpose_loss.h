@@ -18,6 +18,7 @@ struct ViewTarget {
   torch::Tensor pts3d;        // [B, H, W, 3] world points (from depth)
   torch::Tensor valid;        // [B, H, W] bool
   torch::Tensor camera_pose;  // [B, 4, 4] camera-to-world
+  torch::Tensor sky;          // [B, H, W] bool: depth < 0 (CUT3R's own loss; unused here)
 };
 
 // What the model predicted for one view.

@@ -246,16 +246,18 @@ TrainBatch MakeBatch(std::vector<TrainSample> samples, const torch::Device& devi
   batch.height = H;
   const size_t views = samples[0].targets.size();
   for (size_t v = 0; v < views; ++v) {
-    std::vector<torch::Tensor> img, pts, valid, pose;
+    std::vector<torch::Tensor> img, pts, valid, sky, pose;
     for (auto& s : samples) {
       img.push_back(torch::from_blob(s.images[v].data(), {3, H, W}).clone());
       pts.push_back(torch::from_blob(s.targets[v].pts3d.data(), {H, W, 3}).clone());
       valid.push_back(torch::from_blob(s.targets[v].valid.data(), {H, W}, torch::kUInt8).to(torch::kBool));
+      sky.push_back(torch::from_blob(s.targets[v].sky.data(), {H, W}, torch::kUInt8).to(torch::kBool));
       const Eigen::Matrix<float, 4, 4, Eigen::RowMajor> T = s.targets[v].world_from_cam;
       pose.push_back(torch::from_blob(const_cast<float*>(T.data()), {4, 4}).clone());
     }
     batch.images.push_back(torch::stack(img).to(device));
-    batch.targets.push_back({torch::stack(pts).to(device), torch::stack(valid).to(device), torch::stack(pose).to(device)});
+    batch.targets.push_back({torch::stack(pts).to(device), torch::stack(valid).to(device), torch::stack(pose).to(device),
+                             torch::stack(sky).to(device)});
   }
   batch.samples = std::move(samples);
   return batch;

@@ -90,11 +90,31 @@ std::vector<ViewPrediction> TrainingForward(nn::Cut3rModel& model, const std::ve
   return out;
 }
 
+std::string TrainStageName(TrainStage stage) { return stage == TrainStage::kBackbone ? "backbone" : "relpose"; }
+
+TrainStage ParseTrainStage(const std::string& name) {
+  if (name == "relpose") return TrainStage::kRelativePose;
+  if (name == "backbone") return TrainStage::kBackbone;
+  throw Error("unknown training stage '" + name + "' (relpose or backbone)");
+}
+
 Trainer::Trainer(nn::Cut3rModel model, const OptimizerOptions& options, const RelativePoseLossOptions& loss)
     : model_(std::move(model)), options_(options), loss_options_(loss) {
   SCAL3R_THROW_CHECK(options_.Check() && loss_options_.Check()) << "invalid training options";
   trainable_ = SetTrainable(model_);
   model_->query_rows_only_graph = true;  // the memory bound of the training forward
+  SetUpOptimizer();
+}
+
+Trainer::Trainer(nn::Cut3rModel model, const OptimizerOptions& options, const BackboneStageOptions& backbone)
+    : model_(std::move(model)), options_(options), stage_(TrainStage::kBackbone), backbone_options_(backbone) {
+  SCAL3R_THROW_CHECK(options_.Check() && backbone_options_.Check()) << "invalid training options";
+  trainable_ = SetBackboneTrainable(model_, backbone_options_.freeze_encoder);
+  model_->query_rows_only_graph = false;
+  SetUpOptimizer();
+}
+
+void Trainer::SetUpOptimizer() {
   std::tie(decay_, no_decay_) = ParameterGroups(trainable_);
   std::map<std::string, torch::Tensor> by_name(trainable_.begin(), trainable_.end());
   std::vector<torch::optim::OptimizerParamGroup> groups;
@@ -110,16 +130,15 @@ Trainer::Trainer(nn::Cut3rModel model, const OptimizerOptions& options, const Re
   optimizer_ = std::make_unique<torch::optim::AdamW>(groups, torch::optim::AdamWOptions(options_.lr));
 }
 
-StepStats Trainer::Step(const std::vector<torch::Tensor>& images, const std::vector<ViewTarget>& targets, double epoch_f,
-                        RelativePoseLoss* loss_out) {
-  StepStats stats;
-  stats.lr = LearningRate(epoch_f, options_);
-  for (auto& g : optimizer_->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(stats.lr);
-  const std::vector<ViewPrediction> pred = TrainingForward(model_, images);
-  RelativePoseLoss loss = ComputeRelativePoseLoss(targets, pred, loss_options_);
-  SCAL3R_THROW_CHECK(std::isfinite(loss.total.item<double>())) << "non-finite training loss at step " << step_;
+void Trainer::SetLearningRate(double epoch_f, StepStats* stats) {
+  stats->lr = LearningRate(epoch_f, options_);
+  for (auto& g : optimizer_->param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(stats->lr);
+}
+
+void Trainer::ApplyGradients(const torch::Tensor& loss, StepStats* stats) {
+  SCAL3R_THROW_CHECK(std::isfinite(loss.item<double>())) << "non-finite training loss at step " << step_;
   optimizer_->zero_grad();
-  loss.total.backward();
+  loss.backward();
   // clip_grad_norm_: the 2-norm of the per-tensor 2-norms, factor min(1, max / (norm + 1e-6)).
   std::vector<torch::Tensor> norms;
   for (const auto& [name, p] : trainable_) {
@@ -127,10 +146,11 @@ StepStats Trainer::Step(const std::vector<torch::Tensor>& images, const std::vec
   }
   SCAL3R_THROW_CHECK(!norms.empty()) << "no gradient reached the trainable tensors";
   const torch::Tensor total = torch::stack(norms).norm(2);
-  stats.grad_norm = total.item<double>();
+  stats->grad_norm = total.item<double>();
+  SCAL3R_THROW_CHECK(std::isfinite(stats->grad_norm)) << "non-finite gradient norm at step " << step_;
   if (options_.clip_grad_norm > 0.0) {
     const torch::Tensor coef = (options_.clip_grad_norm / (total + 1e-6)).clamp_max(1.0);
-    stats.clip_coef = coef.item<double>();
+    stats->clip_coef = coef.item<double>();
     for (const auto& [name, p] : trainable_) {
       if (p.grad().defined()) p.grad().detach().mul_(coef);
     }
@@ -138,9 +158,35 @@ StepStats Trainer::Step(const std::vector<torch::Tensor>& images, const std::vec
   optimizer_->step();
   optimizer_->zero_grad();
   ++step_;
+}
+
+StepStats Trainer::Step(const std::vector<torch::Tensor>& images, const std::vector<ViewTarget>& targets, double epoch_f,
+                        RelativePoseLoss* loss_out) {
+  SCAL3R_THROW_CHECK(stage_ == TrainStage::kRelativePose) << "Trainer::Step is the relative-pose stage's";
+  StepStats stats;
+  SetLearningRate(epoch_f, &stats);
+  const std::vector<ViewPrediction> pred = TrainingForward(model_, images);
+  RelativePoseLoss loss = ComputeRelativePoseLoss(targets, pred, loss_options_);
+  ApplyGradients(loss.total, &stats);
   stats.loss = loss.total.item<double>();
   stats.trans = loss.trans.item<double>();
   stats.rot = loss.rot.item<double>();
+  if (loss_out != nullptr) *loss_out = std::move(loss);
+  return stats;
+}
+
+StepStats Trainer::StepBackbone(const std::vector<torch::Tensor>& images, const std::vector<BackboneTarget>& targets,
+                                const torch::Tensor& is_metric, double epoch_f, Cut3rLoss* loss_out) {
+  SCAL3R_THROW_CHECK(stage_ == TrainStage::kBackbone) << "Trainer::StepBackbone is the backbone stage's";
+  StepStats stats;
+  SetLearningRate(epoch_f, &stats);
+  const std::vector<BackbonePrediction> pred = BackboneTrainingForward(model_, images);
+  Cut3rLoss loss = Cut3rTrainingLoss(targets, pred, is_metric, backbone_options_.loss);
+  ApplyGradients(loss.total, &stats);
+  stats.loss = loss.total.item<double>();
+  stats.points = loss.conf_points.item<double>();
+  stats.pose = loss.pose.item<double>();
+  stats.rgb = loss.rgb.item<double>();
   if (loss_out != nullptr) *loss_out = std::move(loss);
   return stats;
 }

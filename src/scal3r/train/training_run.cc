@@ -35,36 +35,86 @@ nlohmann::json OptionsJson(const TrainingRunOptions& o) {
                     {"epochs", o.optimizer.epochs}, {"weight_decay", o.optimizer.weight_decay},
                     {"betas", {o.optimizer.beta1, o.optimizer.beta2}}, {"eps", o.optimizer.eps},
                     {"clip_grad_norm", o.optimizer.clip_grad_norm}};
+  j["stage"] = TrainStageName(o.stage);
   j["init"] = o.init.string();
+  j["model"] = o.model;
+  j["freeze_encoder"] = o.freeze_encoder;
+  j["metric"] = o.metric;
+  std::vector<std::string> val;
+  for (const auto& r : o.val_roots) val.push_back(r.string());
+  j["val"] = {{"roots", val}, {"batches", o.val_batches}, {"every", o.eval_every}};
   j["out"] = o.out.string();
   j["max_steps"] = o.max_steps;
+  j["max_seconds"] = o.max_seconds;
   j["save_every"] = o.save_every;
   j["device"] = o.device;
   j["bf16_autocast"] = o.bf16_autocast;
   return j;
 }
 
-double EvalLoss(Trainer& trainer, const TrainBatch& batch) {
-  torch::NoGradGuard no_grad;
-  const auto pred = TrainingForward(trainer.model(), batch.images);
-  return ComputeRelativePoseLoss(batch.targets, pred).total.item<double>();
+torch::Tensor IsMetric(const TrainBatch& batch, bool metric) {
+  return torch::full({static_cast<int64_t>(batch.images[0].size(0))}, metric, torch::TensorOptions().dtype(torch::kBool));
 }
 
-// The full state dict with the model string: what `scal3r run --weights` loads.
-void WriteMergedModel(const std::filesystem::path& path, nn::Cut3rModel& model, const std::string& model_string) {
+EvalResult Evaluate(Trainer& trainer, const std::vector<TrainBatch>& batches, bool metric) {
+  torch::NoGradGuard no_grad;
+  EvalResult r;
+  for (const TrainBatch& batch : batches) {
+    if (trainer.stage() == TrainStage::kRelativePose) {
+      const auto pred = TrainingForward(trainer.model(), batch.images);
+      r.loss += ComputeRelativePoseLoss(batch.targets, pred).total.item<double>();
+    } else {
+      const auto pred = BackboneTrainingForward(trainer.model(), batch.images);
+      const auto targets = MakeBackboneTargets(batch.images, batch.targets);
+      r.loss += Cut3rTrainingLoss(targets, pred, IsMetric(batch, metric).to(batch.images[0].device())).total.item<double>();
+      const DepthMetrics d = EvaluateDepth(targets, pred);
+      r.abs_rel += d.abs_rel;
+      r.delta1 += d.delta1;
+      r.flat_abs_rel += d.flat_abs_rel;
+      r.flat_delta1 += d.flat_delta1;
+    }
+  }
+  const double n = static_cast<double>(std::max<size_t>(1, batches.size()));
+  r.loss /= n;
+  r.abs_rel /= n;
+  r.delta1 /= n;
+  r.flat_abs_rel /= n;
+  r.flat_delta1 /= n;
+  return r;
+}
+
+nlohmann::json EvalJson(const EvalResult& r, TrainStage stage) {
+  nlohmann::json j = {{"loss", r.loss}};
+  if (stage == TrainStage::kBackbone) {
+    j["abs_rel"] = r.abs_rel;
+    j["delta1"] = r.delta1;
+    j["flat_abs_rel"] = r.flat_abs_rel;
+    j["flat_delta1"] = r.flat_delta1;
+  }
+  return j;
+}
+
+// The full state dict with the model string and the network input size (the first training
+// resolution, "WxH", which `scal3r run` resizes frames to).
+void WriteMergedModel(const std::filesystem::path& path, nn::Cut3rModel& model, const std::string& model_string,
+                      const std::pair<int, int>& input_size) {
   std::vector<SafetensorsEntry> entries;
   std::set<const void*> seen;
   for (const auto& item : model->named_parameters()) {
     if (!seen.insert(item.value().unsafeGetTensorImpl()).second) continue;  // aliases once
     entries.push_back({item.key(), nn::ViewOfTensor(item.value())});
   }
-  WriteSafetensors(path, entries, {{"model", model_string}, {"producer", "scal3r train"}});
+  WriteSafetensors(path, entries, {{"model", model_string}, {"producer", "scal3r train"},
+                                   {"scal3r_input", std::to_string(input_size.first) + "x" + std::to_string(input_size.second)}});
 }
 
 }  // namespace
 
 bool TrainingRunOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(max_steps, 0);
+  SCAL3R_CHECK_OPTION_GE(val_batches, 1);
+  SCAL3R_CHECK_OPTION_GE(max_seconds, 0.0);
+  SCAL3R_CHECK_OPTION_GE(eval_every, 0);
   SCAL3R_CHECK_OPTION_GE(save_every, 0);
   return data.Check() && loader.Check() && optimizer.Check();
 }
@@ -84,33 +134,81 @@ std::string WithRelativePose(const std::string& s) {
 
 TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<void(const StepReport&)>& progress) {
   SCAL3R_THROW_CHECK(o.Check()) << "invalid TrainingRunOptions";
-  SCAL3R_THROW_CHECK(o.resume || std::filesystem::is_regular_file(o.init)) << o.init.string() << ": initial checkpoint not found";
+  const bool backbone = o.stage == TrainStage::kBackbone;
+  const bool from_scratch = backbone && !o.resume && o.init.empty() && !o.model.empty();
+  SCAL3R_THROW_CHECK(o.model.empty() || backbone) << "--model builds a backbone from scratch: it needs --stage backbone";
+  SCAL3R_THROW_CHECK(o.model.empty() || o.init.empty()) << "give either --init or --model, not both";
+  SCAL3R_THROW_CHECK(!o.freeze_encoder || backbone) << "--freeze-encoder is for --stage backbone";
+  SCAL3R_THROW_CHECK(o.resume || from_scratch || std::filesystem::is_regular_file(o.init))
+      << (o.init.empty() ? std::string("--init (or, for --stage backbone, --model)") : o.init.string() + ": initial checkpoint")
+      << " not found";
+  const std::string scratch_string = from_scratch ? BackboneModelString(o.model) : std::string();
   const torch::Device device(o.device);
   SCAL3R_THROW_CHECK(!o.bf16_autocast || device.is_cuda()) << "--bf16 needs --device cuda";
-  std::filesystem::create_directories(o.out);
   const auto ckpt_path = o.out / "checkpoint.safetensors";
   SCAL3R_THROW_CHECK(!o.resume || std::filesystem::is_regular_file(ckpt_path))
       << ckpt_path.string() << ": nothing to resume from";
-  // Data first: bad folders fail before any model work.
-  const TartanAirDataset dataset(o.data);
-
-  // The model: the initial checkpoint, with relative-pose tensors added to a plain CUT3R.
-  std::filesystem::path init = o.init;
-  if (o.resume && init.empty()) init = o.out / "model.safetensors";
-  const Checkpoint init_ckpt = LoadCheckpoint(init);
-  const auto stored = init_ckpt.ModelString();
-  SCAL3R_THROW_CHECK(stored.has_value()) << init.string() << ": no model string (args/model or metadata 'model')";
-  const std::string model_string = WithRelativePose(*stored);
-  nn::Cut3rLoadOptions load;
-  load.model_string = model_string;
-  load.device = device;
-  load.allow_missing_relative_pose = true;
-  torch::manual_seed(o.loader.seed);  // fresh relative-pose tensors of a plain CUT3R
-  nn::LoadedCut3r loaded = nn::LoadCut3r(init_ckpt, load);
-  if (loaded.initialised_relative_pose) {
-    spdlog::info("{}: plain CUT3R checkpoint; relative-pose tensors initialised", init.string());
+  if (o.resume) {
+    // The stage of the checkpoint (checkpoints before the backbone stage existed are relpose ones).
+    std::string stored_stage = "relpose";
+    for (const auto& [k, v] : LoadCheckpoint(ckpt_path).metadata) {
+      if (k != "scal3r_train") continue;
+      const auto meta = nlohmann::json::parse(v, nullptr, /*allow_exceptions=*/false);
+      if (meta.is_object() && meta.contains("options")) stored_stage = meta["options"].value("stage", stored_stage);
+    }
+    SCAL3R_THROW_CHECK(stored_stage == TrainStageName(o.stage))
+        << ckpt_path.string() << ": a --stage " << stored_stage << " checkpoint, resumed as --stage " << TrainStageName(o.stage);
   }
-  Trainer trainer(loaded.model, o.optimizer);
+  // Data first: bad folders fail before any model work (and before the output folder exists).
+  const TartanAirDataset dataset(o.data);
+  std::unique_ptr<TartanAirDataset> val_dataset;
+  if (!o.val_roots.empty()) {
+    DatasetOptions v = o.data;
+    v.roots = o.val_roots;
+    v.resolutions = {o.data.resolutions.front()};
+    v.aug_crop = 0;
+    v.color_jitter = false;
+    val_dataset = std::make_unique<TartanAirDataset>(v);
+  }
+  std::filesystem::create_directories(o.out);
+
+  // The model: from scratch, or the checkpoint (relative-pose stage: with relative-pose tensors
+  // added to a plain CUT3R).
+  std::string model_string;
+  nn::Cut3rModel model{nullptr};
+  torch::manual_seed(o.loader.seed);  // fresh tensors (from scratch, or relative-pose ones)
+  if (from_scratch) {
+    model_string = scratch_string;
+    model = nn::Cut3rModel(nn::Cut3rConfig::FromModelString(model_string));
+    InitializeFromScratch(model);
+    model->to(device);
+    spdlog::info("backbone from scratch: {} parameters", nn::CountParameters(*model));
+  } else {
+    std::filesystem::path init = o.init;
+    if (o.resume && init.empty()) init = o.out / "model.safetensors";
+    const Checkpoint init_ckpt = LoadCheckpoint(init);
+    const auto stored = init_ckpt.ModelString();
+    SCAL3R_THROW_CHECK(stored.has_value()) << init.string() << ": no model string (args/model or metadata 'model')";
+    model_string = backbone ? *stored : WithRelativePose(*stored);
+    nn::Cut3rLoadOptions load;
+    load.model_string = model_string;
+    load.device = device;
+    load.allow_missing_relative_pose = true;
+    nn::LoadedCut3r loaded = nn::LoadCut3r(init_ckpt, load);
+    if (loaded.initialised_relative_pose && !backbone) {
+      spdlog::info("{}: plain CUT3R checkpoint; relative-pose tensors initialised", init.string());
+    }
+    model = loaded.model;
+  }
+  std::unique_ptr<Trainer> trainer_ptr;
+  if (backbone) {
+    BackboneStageOptions b;
+    b.freeze_encoder = o.freeze_encoder;
+    trainer_ptr = std::make_unique<Trainer>(model, o.optimizer, b);
+  } else {
+    trainer_ptr = std::make_unique<Trainer>(model, o.optimizer);
+  }
+  Trainer& trainer = *trainer_ptr;
   nlohmann::json state;
   int64_t start_epoch = 0, start_batch = 0;
   if (o.resume) {
@@ -128,18 +226,34 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
   const int64_t per_epoch = loader.batches_per_epoch();
   const int64_t epochs = static_cast<int64_t>(std::ceil(o.optimizer.epochs));
   TrainingRunSummary summary;
-  // A fixed evaluation batch (epoch 0, batch 0) before and after.
-  loader.StartEpoch(0, 0);
-  const TrainBatch eval_batch = loader.Next();
-  summary.initial_eval_loss = EvalLoss(trainer, eval_batch);
+  // Fixed validation batches before, during and after.
+  std::vector<TrainBatch> val_batches;
+  if (val_dataset) {
+    LoaderOptions vl = o.loader;
+    vl.seed = 0x5ca13ull;
+    vl.workers = 0;
+    vl.samples_per_epoch = static_cast<int64_t>(o.val_batches) * o.loader.batch_size;
+    BatchLoader val_loader(*val_dataset, vl, device);
+    val_loader.StartEpoch(0, 0);
+    for (int b = 0; b < o.val_batches; ++b) val_batches.push_back(val_loader.Next());
+  } else {
+    loader.StartEpoch(0, 0);
+    val_batches.push_back(loader.Next());
+  }
+  summary.initial_eval = Evaluate(trainer, val_batches, o.metric);
+  summary.initial_eval_loss = summary.initial_eval.loss;
   const nlohmann::json options_json = OptionsJson(o);
   const auto save = [&](int64_t next_epoch, int64_t next_batch) {
     nlohmann::json extra = {{"next_epoch", next_epoch}, {"next_batch", next_batch}, {"options", options_json}};
     trainer.SaveCheckpoint(ckpt_path, model_string, extra);
-    WriteMergedModel(o.out / "model.safetensors", trainer.model(), model_string);
+    WriteMergedModel(o.out / "model.safetensors", trainer.model(), model_string, o.data.resolutions.front());
   };
   std::ofstream log(o.out / "log.jsonl", o.resume ? std::ios::app : std::ios::trunc);
   SCAL3R_THROW_CHECK(log.good()) << (o.out / "log.jsonl").string() << ": cannot write";
+  const auto log_eval = [&](const EvalResult& r) {
+    log << nlohmann::json({{"step", trainer.step()}, {"eval", EvalJson(r, o.stage)}}).dump() << "\n" << std::flush;
+  };
+  if (!o.resume) log_eval(summary.initial_eval);
   const Timer total;
   int64_t samples = 0;
   bool done = false;
@@ -151,38 +265,61 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
       const TrainBatch batch = loader.Next();
       const double epoch_f = static_cast<double>(epoch) + static_cast<double>(it) / static_cast<double>(per_epoch);
       StepReport report;
-      report.stats = trainer.Step(batch.images, batch.targets, epoch_f);
+      nlohmann::json line = {{"epoch", epoch}, {"iteration", it}, {"epoch_f", epoch_f}};
+      if (backbone) {
+        report.stats = trainer.StepBackbone(batch.images, MakeBackboneTargets(batch.images, batch.targets),
+                                            IsMetric(batch, o.metric).to(device), epoch_f);
+        line["points"] = report.stats.points;
+        line["pose"] = report.stats.pose;
+        line["rgb"] = report.stats.rgb;
+      } else {
+        report.stats = trainer.Step(batch.images, batch.targets, epoch_f);
+        line["trans"] = report.stats.trans;
+        line["rot"] = report.stats.rot;
+      }
       report.epoch = epoch;
       report.iteration = it;
       report.step = trainer.step();
       samples += o.loader.batch_size;
       report.samples_per_s = static_cast<double>(o.loader.batch_size) / step_timer.ElapsedSeconds();
       ++summary.steps_this_run;
-      log << nlohmann::json({{"epoch", epoch}, {"iteration", it}, {"step", report.step}, {"epoch_f", epoch_f},
-                             {"loss", report.stats.loss}, {"trans", report.stats.trans}, {"rot", report.stats.rot},
-                             {"lr", report.stats.lr}, {"grad_norm", report.stats.grad_norm},
-                             {"resolution", {batch.width, batch.height}}, {"samples_per_s", report.samples_per_s}})
-                 .dump()
-          << "\n"
-          << std::flush;
+      line["step"] = report.step;
+      line["loss"] = report.stats.loss;
+      line["lr"] = report.stats.lr;
+      line["grad_norm"] = report.stats.grad_norm;
+      line["resolution"] = {batch.width, batch.height};
+      line["samples_per_s"] = report.samples_per_s;
+      log << line.dump() << "\n" << std::flush;
       if (progress) progress(report);
       const bool last_of_epoch = it + 1 == per_epoch;
-      done = o.max_steps > 0 && trainer.step() >= o.max_steps;
+      done = (o.max_steps > 0 && trainer.step() >= o.max_steps) ||
+             (o.max_seconds > 0.0 && total.ElapsedSeconds() >= o.max_seconds);
       const int64_t next_epoch = last_of_epoch ? epoch + 1 : epoch, next_batch = last_of_epoch ? 0 : it + 1;
       if (done || (o.save_every > 0 && trainer.step() % o.save_every == 0) || (o.save_every == 0 && last_of_epoch)) {
         save(next_epoch, next_batch);
       }
+      if (o.eval_every > 0 && trainer.step() % o.eval_every == 0 && !done) log_eval(Evaluate(trainer, val_batches, o.metric));
       if (done) break;
     }
   }
   summary.seconds = total.ElapsedSeconds();
   summary.steps = trainer.step();
   summary.samples_per_s = summary.seconds > 0 ? static_cast<double>(samples) / summary.seconds : 0.0;
-  summary.final_eval_loss = EvalLoss(trainer, eval_batch);
+  summary.final_eval = Evaluate(trainer, val_batches, o.metric);
+  summary.final_eval_loss = summary.final_eval.loss;
+  log_eval(summary.final_eval);
   nlohmann::json report = {{"options", options_json}, {"model_string", model_string},
+                           {"parameters", nn::CountParameters(*trainer.model())},
+                           {"trainable_parameters", [&] {
+                              int64_t n = 0;
+                              for (const auto& [name, p] : trainer.trainable()) n += p.numel();
+                              return n;
+                            }()},
                            {"summary", {{"steps", summary.steps}, {"steps_this_run", summary.steps_this_run},
                                         {"initial_eval_loss", summary.initial_eval_loss},
                                         {"final_eval_loss", summary.final_eval_loss},
+                                        {"initial_eval", EvalJson(summary.initial_eval, o.stage)},
+                                        {"final_eval", EvalJson(summary.final_eval, o.stage)},
                                         {"samples_per_s", summary.samples_per_s}, {"seconds", summary.seconds},
                                         {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)}}}};
   WriteFileAtomically(o.out / "train.json", report.dump(2) + "\n");

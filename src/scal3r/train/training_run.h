@@ -1,7 +1,9 @@
-// `scal3r train`: the whole fine-tuning run over TartanAir folders — model from the initial
-// checkpoint (a Scal3R-CUT3R one, or a plain CUT3R one that gets freshly initialised
-// relative-pose tensors), the seeded loader, the trainer, progress, atomic checkpoints with resume,
-// and a merged model file that `scal3r run` loads directly.
+// `scal3r train`: the whole training run over TartanAir folders (`scal3r synth --layout tartanair`
+// writes them) — the model (relative-pose stage: from the initial checkpoint, a Scal3R-CUT3R one or
+// a plain CUT3R one that gets freshly initialised relative-pose tensors; backbone stage: from a
+// checkpoint, or from scratch from a model string or preset), the seeded loader, the trainer,
+// progress, validation on held-out folders, atomic checkpoints with resume, and a merged model
+// file that `scal3r run` loads directly.
 //
 // Files in `out`: checkpoint.safetensors (the trainable tensors, AdamW moments, step, model string
 // and resolved options; replaced atomically every save), model.safetensors (the full state dict
@@ -21,23 +23,42 @@ namespace scal3r {
 namespace train {
 
 struct TrainingRunOptions {
+  TrainStage stage = TrainStage::kRelativePose;
   DatasetOptions data;
   LoaderOptions loader;
   OptimizerOptions optimizer;
   std::filesystem::path init;  // initial checkpoint (.pth or .safetensors)
+  // Backbone stage without `init`: a preset (BackbonePresetNames) or a CUT3R model string, built
+  // and initialised from scratch (InitializeFromScratch) with the loader's seed.
+  std::string model;
+  bool freeze_encoder = false;  // backbone stage: the encoder stays as loaded
+  bool metric = false;          // backbone stage: samples are metric (the prediction keeps the GT scale)
+  // Validation: fixed batches (seeded, not augmented, the first training resolution) from these
+  // folders; without any, batch 0 of epoch 0 of the training data.
+  std::vector<std::filesystem::path> val_roots;
+  int val_batches = 4;
+  int64_t eval_every = 0;      // steps between validations (0: only before and after)
   std::filesystem::path out;
   bool resume = false;         // continue from out/checkpoint.safetensors
   int64_t max_steps = 0;       // stop after this many steps in total (0: all epochs)
+  double max_seconds = 0.0;    // stop (and save) after this much wall time in this run (0: no limit)
   int64_t save_every = 0;      // steps between checkpoints (0: once per epoch)
   std::string device = "cpu";
   bool bf16_autocast = false;  // CUDA only: the decoder in bfloat16 autocast (the reference's bf16-mixed)
   bool Check() const;
 };
 
+struct EvalResult {
+  double loss = 0.0;
+  double abs_rel = 0.0, delta1 = 0.0;            // backbone stage only
+  double flat_abs_rel = 0.0, flat_delta1 = 0.0;  // the flat-depth baseline (DepthMetrics)
+};
+
 struct TrainingRunSummary {
   int64_t steps = 0;           // total steps done (including resumed ones)
   int64_t steps_this_run = 0;
   double initial_eval_loss = 0.0, final_eval_loss = 0.0;
+  EvalResult initial_eval, final_eval;
   double samples_per_s = 0.0;
   double seconds = 0.0;
 };

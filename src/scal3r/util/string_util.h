@@ -25,6 +25,13 @@ inline std::vector<std::string> SplitString(const std::string& s, char separator
   return out;
 }
 
+// {"a", "b"}, ", " -> "a, b".
+inline std::string JoinStrings(const std::vector<std::string>& items, const std::string& separator) {
+  std::string out;
+  for (size_t i = 0; i < items.size(); ++i) out += (i > 0 ? separator : "") + items[i];
+  return out;
+}
+
 // "512x384" -> width 512, height 384: digits, 'x', digits, nothing else. False for anything else.
 inline bool ParseWxH(const std::string& s, int* width, int* height) {
   const size_t x = s.find('x');
