@@ -1,8 +1,10 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc run.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc synth.cc train.cc
+  SRCS command.cc run.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc synth.cc train.cc demo.cc
   PUBLIC_DEPS scal3r::eval scal3r::render scal3r::pipeline scal3r::train scal3r::backend scal3r::mapping scal3r::nn scal3r::util
   PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
 target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)
+# The source tree's models/ is the last place FindModelFile looks (a build tree finds it there).
+target_compile_definitions(scal3r_exe_commands PRIVATE SCAL3R_SOURCE_MODELS_DIR="${PROJECT_SOURCE_DIR}/models")
 
 target_precompile_headers(scal3r_exe_commands REUSE_FROM scal3r_nn)
 
@@ -12,6 +14,10 @@ target_compile_definitions(scal3r PRIVATE SCAL3R_VERSION="${PROJECT_VERSION}")
 scal3r_target_flags(scal3r)
 # The binary lands at build/scal3r, as the README promises.
 set_target_properties(scal3r PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${PROJECT_BINARY_DIR}")
+# cmake --install: <prefix>/bin/scal3r and the embedded models in <prefix>/share/scal3r/models.
+install(TARGETS scal3r RUNTIME DESTINATION bin)
+install(DIRECTORY "${PROJECT_SOURCE_DIR}/models/" DESTINATION share/scal3r/models
+        FILES_MATCHING PATTERN "*.safetensors" PATTERN "README.md")
 
 # Tests that run the real binary as a user does (exit codes, messages, outputs).
 function(scal3r_add_cli_test name)

@@ -1,6 +1,7 @@
 // scal3r checkpoint inspect|convert: read PyTorch (.pth, .ckpt) and safetensors checkpoints
 // natively, executing nothing, and convert them to safetensors.
 #include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -72,25 +73,56 @@ int Inspect(const std::string& path, const std::string& json_path) {
   return kExitSuccess;
 }
 
-int Convert(const std::string& in, const std::string& out, const std::string& prefix) {
+// A float32 / float64 view as a contiguous float16 one (other dtypes unchanged).
+TensorView ToHalf(const TensorView& view) {
+  if (view.dtype != DType::kFloat32 && view.dtype != DType::kFloat64) return view;
+  auto bits = std::make_shared<std::vector<uint16_t>>(static_cast<size_t>(view.numel()));
+  for (int64_t k = 0; k < view.numel(); ++k) {
+    (*bits)[static_cast<size_t>(k)] = FloatToHalf(static_cast<float>(view.ElementAsDouble(k)));
+  }
+  TensorView half;
+  half.dtype = DType::kFloat16;
+  half.shape = view.shape;
+  half.strides.assign(view.shape.size(), 1);
+  for (int64_t d = view.dim() - 2; d >= 0; --d) half.strides[d] = half.strides[d + 1] * view.shape[d + 1];
+  half.storage_data = reinterpret_cast<const uint8_t*>(bits->data());
+  half.storage_numel = view.numel();
+  half.owner = bits;
+  return half;
+}
+
+int Convert(const std::string& in, const std::string& out, const std::string& prefix, const std::string& dtype) {
   const Checkpoint checkpoint = LoadCheckpoint(in);
   std::vector<SafetensorsEntry> entries;
+  const auto cast = [&](const TensorView& v) { return dtype == "float16" ? ToHalf(v) : v; };
   for (const CheckpointTensor& t : checkpoint.tensors) {
     if (!prefix.empty()) {
       if (t.key.compare(0, prefix.size(), prefix) != 0) continue;
-      entries.push_back({t.key.substr(prefix.size()), t.view});
+      entries.push_back({t.key.substr(prefix.size()), cast(t.view)});
     } else {
-      entries.push_back({t.key, t.view});
+      entries.push_back({t.key, cast(t.view)});
     }
   }
   SCAL3R_THROW_CHECK(!entries.empty())
       << in << ": no tensors" << (prefix.empty() ? "" : " under prefix '" + prefix + "'");
-  std::vector<std::pair<std::string, std::string>> metadata = {{"format", "pt"}};
-  if (const auto model = checkpoint.ModelString()) metadata.emplace_back("model", *model);
+  // The source's safetensors metadata is kept (model string, input size, ...), the model string of a
+  // PyTorch file added.
+  std::vector<std::pair<std::string, std::string>> metadata;
+  for (const auto& [key, value] : checkpoint.metadata) {
+    if (key != "scal3r_source") metadata.emplace_back(key, value);
+  }
+  const auto has = [&](const std::string& key) {
+    for (const auto& [k, v] : metadata) {
+      if (k == key) return true;
+    }
+    return false;
+  };
+  if (!has("format")) metadata.emplace_back("format", "pt");
+  if (const auto model = checkpoint.ModelString(); model && !has("model")) metadata.emplace_back("model", *model);
   metadata.emplace_back("scal3r_source", std::filesystem::path(in).filename().string());
   WriteSafetensors(out, entries, metadata);
-  std::printf("wrote %s: %zu tensors%s\n", out.c_str(), entries.size(),
-              checkpoint.ModelString() ? ", model string kept" : "");
+  std::printf("wrote %s: %zu tensors%s%s\n", out.c_str(), entries.size(),
+              checkpoint.ModelString() ? ", model string kept" : "", dtype == "float16" ? ", float16" : "");
   return kExitSuccess;
 }
 
@@ -108,18 +140,21 @@ int RunCheckpoint(int argc, char** argv) {
   inspect->add_option("--json", inspect_json,
                       "Write {tensors: [{key, dtype, shape, bytes, sum}], values: {key: value}}");
 
-  std::string convert_in, convert_out, prefix;
+  std::string convert_in, convert_out, prefix, dtype = "keep";
   CLI::App* convert = app.add_subcommand("convert", "Convert to safetensors (model string kept)");
   convert->add_option("in", convert_in, "Input checkpoint")->required();
   convert->add_option("out", convert_out, "Output .safetensors file")->required();
   convert->add_option("--prefix", prefix,
                       "Only tensors whose key starts with this prefix, with it removed "
                       "(e.g. model/)");
+  convert->add_option("--dtype", dtype, "keep, or float16: float tensors stored as IEEE half (loaders cast them "
+                      "back to the model's float32)")
+      ->check(CLI::IsMember({"keep", "float16"}))->capture_default_str();
 
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     if (inspect->parsed()) return Inspect(inspect_file, inspect_json);
-    return Convert(convert_in, convert_out, prefix);
+    return Convert(convert_in, convert_out, prefix, dtype);
   });
 }
 

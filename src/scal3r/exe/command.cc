@@ -3,7 +3,9 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <utility>
+#include <vector>
 
 #include <exception>
 
@@ -48,6 +50,30 @@ std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv) {
     return code == 0 ? kExitSuccess : kExitBadInput;
   }
   return std::nullopt;
+}
+
+std::filesystem::path FindModelFile(const std::string& file) {
+  std::vector<std::filesystem::path> places;
+  if (const char* env = std::getenv("SCAL3R_MODELS"); env != nullptr && *env != '\0') {
+    places.push_back(env);
+  } else {
+    std::error_code ec;
+    const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+    if (!ec) {
+      places.push_back(exe.parent_path() / "models");
+      places.push_back(exe.parent_path().parent_path() / "share" / "scal3r" / "models");
+    }
+#ifdef SCAL3R_SOURCE_MODELS_DIR
+    places.push_back(SCAL3R_SOURCE_MODELS_DIR);
+#endif
+  }
+  std::string searched;
+  for (const auto& dir : places) {
+    if (std::filesystem::is_regular_file(dir / file)) return dir / file;
+    searched += (searched.empty() ? "" : ", ") + dir.string();
+  }
+  throw Error("model file " + file + " not found (searched " + searched +
+              "; set SCAL3R_MODELS to the folder that holds it, or pass --weights)");
 }
 
 }  // namespace scal3r

@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <optional>
 #include <string>
@@ -25,6 +26,14 @@ int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
 int RunSynth(int argc, char** argv);
+int RunDemo(int argc, char** argv);
+
+// The embedded demonstration model (models/ in the repository; trained on synthetic worlds only).
+constexpr const char* kEmbeddedModelFile = "scal3r-synth.safetensors";
+// Where a file of models/ is found: $SCAL3R_MODELS (only there, when set), next to the binary
+// (models/), under the install prefix (<prefix>/share/scal3r/models beside <prefix>/bin), and in the
+// source tree the binary was built from. Throws scal3r::Error listing the places searched.
+std::filesystem::path FindModelFile(const std::string& file);
 
 // Progress of long work on stderr: "[what] done/total  rate frames/s  ETA s". On a terminal one line
 // is rewritten in place; otherwise a line is printed every `every` updates and at the end.

@@ -27,7 +27,8 @@ int RunRun(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--input", o.input, "Image folder (sorted by name), video file, or synth:indoor|outdoor?seed=S&frames=N&... (rendered on the fly)")->required();
   app.add_option("--weights", o.weights, "Scal3R-CUT3R / Scal3R-STream3R (or plain CUT3R / STream3R) checkpoint: "
-                 ".pth, .pt or .safetensors")->required();
+                 ".pth, .pt or .safetensors (default: the embedded demonstration model, models/" +
+                 std::string(kEmbeddedModelFile) + ": trained on synthetic worlds only, not for real video)");
   app.add_option("--backbone", o.backbone, "cut3r, stream3r, or auto (from the checkpoint's keys)")
       ->check(CLI::IsMember({"auto", "cut3r", "stream3r"}))->capture_default_str();
   app.add_option("--model-config", o.model_config, "STream3R: config.json with what the weights' shapes cannot tell "
@@ -68,6 +69,13 @@ int RunRun(int argc, char** argv) {
       ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
+    const bool embedded = o.weights.empty();
+    if (embedded) {
+      o.weights = FindModelFile(kEmbeddedModelFile);
+      spdlog::info("weights: the embedded demonstration model {} (trained on synthetic worlds only; not for real video)",
+                   o.weights.string());
+    }
+    const std::filesystem::path weights = o.weights;
     // The preset of the backbone first, then the flags given on the command line over it.
     o.backbone = ResolveBackbone(o);
     ApplyReconstructionPreset(preset, o.backbone, &o);
@@ -75,6 +83,7 @@ int RunRun(int argc, char** argv) {
            : o.pipeline.gate == OnlinePipelineOptions::Gate::kOn ? "on" : "auto";
     app.clear();
     if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+    if (embedded) o.weights = weights;
     o.backbone = ResolveBackbone(o);
     o.pipeline.enable_pgo = !skip_pgo;
     o.relative_pose = !no_relative_pose;

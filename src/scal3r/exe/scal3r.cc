@@ -24,7 +24,8 @@ const std::vector<Command>& Commands() {
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
       {"synth", &scal3r::RunSynth, "Render a synthetic sequence with exact ground truth (offscreen)"},
-      {"train", &scal3r::RunTrain, "Train the relative-pose tokens on TartanAir"},
+      {"train", &scal3r::RunTrain, "Train a backbone or the relative-pose tokens on TartanAir / synthetic folders"},
+      {"demo", &scal3r::RunDemo, "Embedded model on a held-out synthetic loop: four variants scored side by side"},
       {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth"},
   };
   return commands;

@@ -86,7 +86,8 @@ TEST_F(SynthCliTest, TartanAirLayoutTrainsUnchanged) {
 
 // The embedded model's recipe end to end on a clone without ../shared: a backbone from scratch on
 // synthetic worlds (validated on a held-out one), resumed, then the relative-pose stage on the
-// frozen result, then `scal3r run` with the trained file.
+// frozen result, `scal3r run` with the trained file, its float16 copy found as the embedded model
+// by `scal3r run` and `scal3r demo`, and a missing embedded model named.
 TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   const auto data = dir_ / "train_world", val = dir_ / "val_world";
   auto r = testing::RunScal3r({"synth", "--world", "indoor", "--seed", "3", "--frames", "24", "--size", "96x64",
@@ -155,6 +156,48 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
                           "--threads", "2"}, dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(CountLines(dir_ / "run" / "trajectory.tum"), 6);
+  // The trained file carries its input size: without --size, frames are resized to 64x48.
+  r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=4&size=96x64", "--weights",
+                          (rp / "model.safetensors").string(), "--out", (dir_ / "run_native").string(), "--threads", "2"},
+                         dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(ReadFileToString(dir_ / "run_native" / "run.json"))
+                .at("options").at("network_input").get<std::string>(), "64x48");
+  // Shipped as float16 under the embedded name, found through SCAL3R_MODELS by run and demo.
+  const auto models = dir_ / "models";
+  std::filesystem::create_directories(models);
+  r = testing::RunScal3r({"checkpoint", "convert", (rp / "model.safetensors").string(),
+                          (models / "scal3r-synth.safetensors").string(), "--dtype", "float16"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_LT(std::filesystem::file_size(models / "scal3r-synth.safetensors"),
+            std::filesystem::file_size(rp / "model.safetensors") * 6 / 10);
+  ::setenv("SCAL3R_MODELS", models.c_str(), 1);
+  r = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4&size=96x64", "--out",
+                          (dir_ / "run_embedded").string(), "--threads", "2"}, dir_);
+  const auto demo = testing::RunScal3r({"demo", "--frames", "10", "--out", (dir_ / "demo").string(), "--threads", "2"}, dir_);
+  ::setenv("SCAL3R_MODELS", (dir_ / "nowhere").c_str(), 1);
+  const auto missing = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4", "--out",
+                                           (dir_ / "run_missing").string()}, dir_);
+  ::unsetenv("SCAL3R_MODELS");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("embedded demonstration model"), std::string::npos) << r.err;
+  EXPECT_EQ(CountLines(dir_ / "run_embedded" / "trajectory.tum"), 4);
+  ASSERT_EQ(demo.exit_code, 0) << demo.err;
+  const auto demo_json = nlohmann::json::parse(ReadFileToString(dir_ / "demo" / "demo.json"));
+  ASSERT_EQ(demo_json.at("variants").size(), 4u);
+  for (int k = 0; k < 3; ++k) {
+    const auto& v = demo_json["variants"][k];
+    EXPECT_TRUE(v.at("ran").get<bool>()) << v.dump();
+    EXPECT_EQ(v.at("frames").get<int>(), 10);
+    EXPECT_TRUE(std::isfinite(v.at("ate_rmse").get<double>()) && v.at("ate_rmse").get<double>() > 0.0) << v.dump();
+  }
+  EXPECT_DOUBLE_EQ(demo_json["variants"][0]["ate_over_global_anchor"].get<double>(), 1.0);
+  EXPECT_FALSE(demo_json["variants"][3]["ran"].get<bool>());  // no loop model given
+  EXPECT_NE(demo.out.find("| pgo (Scal3R: online pose graph) |"), std::string::npos) << demo.out;
+  EXPECT_EQ(CountLines(dir_ / "demo" / "chain" / "groundtruth.tum"), 10);
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.err.find("scal3r-synth.safetensors"), std::string::npos) << missing.err;
+  EXPECT_NE(missing.err.find("nowhere"), std::string::npos) << missing.err;
   // Bad input is named.
   r = testing::RunScal3r({"train", "--stage", "backbone", "--model", "w4096-huge", "--data", data.string(), "--out",
                           (dir_ / "bad").string()}, dir_);

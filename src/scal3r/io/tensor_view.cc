@@ -76,6 +76,13 @@ bool DTypeFromSafetensorsTag(const std::string& tag, DType* dtype) {
 
 std::string SafetensorsTag(DType dtype) { return Info(dtype).safetensors_tag; }
 
+uint16_t FloatToHalf(float value) {
+  const _Float16 h = static_cast<_Float16>(value);  // IEEE conversion, round to nearest even
+  uint16_t bits = 0;
+  std::memcpy(&bits, &h, sizeof(bits));
+  return bits;
+}
+
 double HalfToDouble(uint16_t bits) {
   const int sign = (bits >> 15) & 1;
   const int exponent = (bits >> 10) & 0x1f;

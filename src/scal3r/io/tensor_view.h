@@ -25,6 +25,8 @@ std::string SafetensorsTag(DType dtype);
 
 // Float conversions of the 16-bit formats (IEEE half, bfloat16), exact.
 double HalfToDouble(uint16_t bits);
+// float -> IEEE half, rounded to nearest even (overflow to infinity).
+uint16_t FloatToHalf(float value);
 double BFloat16ToDouble(uint16_t bits);
 
 struct TensorView {
