@@ -138,6 +138,16 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   }
   EXPECT_EQ(steps, 5);
   EXPECT_EQ(evals, 3);
+  // --eval-only re-scores the trained file on the same validation batches: the same figures, nothing trained.
+  args = {"train", "--stage", "backbone", "--init", (bb / "model.safetensors").string(), "--eval-only", "--out",
+          (dir_ / "eval_only").string()};
+  args.insert(args.end(), common.begin(), common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto eval_only = nlohmann::json::parse(ReadFileToString(dir_ / "eval_only" / "eval.json")).at("eval");
+  EXPECT_NEAR(eval_only.at("abs_rel").get<double>(), eval.at("abs_rel").get<double>(), 1e-9);
+  EXPECT_NEAR(eval_only.at("loss").get<double>(), eval.at("loss").get<double>(), 1e-6);
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "eval_only" / "checkpoint.safetensors"));
   // A relpose checkpoint cannot be resumed as a backbone one and vice versa.
   args = {"train", "--stage", "relpose", "--resume", "--out", bb.string(), "--max-steps", "6"};
   args.insert(args.end(), common.begin(), common.end());

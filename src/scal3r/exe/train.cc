@@ -45,6 +45,8 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--val-data", o.val_roots, "Held-out TartanAir folders for validation (loss, and depth AbsRel / "
                  "delta1 for the backbone)");
   app.add_option("--val-batches", o.val_batches, "Validation batches")->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_flag("--eval-only", o.eval_only, "Only validate --init (or the --model from scratch) on --val-data: "
+               "OUT/eval.json, nothing trained");
   app.add_option("--eval-every", o.eval_every, "Steps between validations (0: before and after only)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--out", o.out, "Output folder (checkpoint.safetensors, model.safetensors, log.jsonl, train.json)")
@@ -119,6 +121,15 @@ int RunTrain(int argc, char** argv) {
                      r.stats.loss, r.stats.trans, r.stats.rot, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
       }
     });
+    if (o.eval_only) {
+      std::printf("scal3r train --eval-only: loss %.5f", s.initial_eval.loss);
+      if (backbone) {
+        std::printf(", depth AbsRel %.4f (flat %.4f), delta1 %.4f (flat %.4f)", s.initial_eval.abs_rel,
+                    s.initial_eval.flat_abs_rel, s.initial_eval.delta1, s.initial_eval.flat_delta1);
+      }
+      std::printf("\n  written: %s\n", (o.out / "eval.json").string().c_str());
+      return kExitSuccess;
+    }
     if (backbone) {
       std::printf("scal3r train: validation depth AbsRel %.4f -> %.4f, delta1 %.4f -> %.4f\n", s.initial_eval.abs_rel,
                   s.final_eval.abs_rel, s.initial_eval.delta1, s.final_eval.delta1);

@@ -47,6 +47,7 @@ nlohmann::json OptionsJson(const TrainingRunOptions& o) {
   j["max_steps"] = o.max_steps;
   j["max_seconds"] = o.max_seconds;
   j["save_every"] = o.save_every;
+  j["eval_only"] = o.eval_only;
   j["device"] = o.device;
   j["bf16_autocast"] = o.bf16_autocast;
   return j;
@@ -139,6 +140,7 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
   SCAL3R_THROW_CHECK(o.model.empty() || backbone) << "--model builds a backbone from scratch: it needs --stage backbone";
   SCAL3R_THROW_CHECK(o.model.empty() || o.init.empty()) << "give either --init or --model, not both";
   SCAL3R_THROW_CHECK(!o.freeze_encoder || backbone) << "--freeze-encoder is for --stage backbone";
+  SCAL3R_THROW_CHECK(!o.eval_only || (!o.val_roots.empty() && !o.resume)) << "--eval-only needs --val-data and no --resume";
   SCAL3R_THROW_CHECK(o.resume || from_scratch || std::filesystem::is_regular_file(o.init))
       << (o.init.empty() ? std::string("--init (or, for --stage backbone, --model)") : o.init.string() + ": initial checkpoint")
       << " not found";
@@ -243,6 +245,16 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
   summary.initial_eval = Evaluate(trainer, val_batches, o.metric);
   summary.initial_eval_loss = summary.initial_eval.loss;
   const nlohmann::json options_json = OptionsJson(o);
+  if (o.eval_only) {
+    summary.final_eval = summary.initial_eval;
+    summary.final_eval_loss = summary.initial_eval_loss;
+    nlohmann::json report = {{"options", options_json}, {"model_string", model_string},
+                             {"samples", static_cast<int64_t>(val_batches.size()) * o.loader.batch_size},
+                             {"views_per_sample", o.data.sampler.num_views},
+                             {"eval", EvalJson(summary.initial_eval, o.stage)}};
+    WriteFileAtomically(o.out / "eval.json", report.dump(2) + "\n");
+    return summary;
+  }
   const auto save = [&](int64_t next_epoch, int64_t next_batch) {
     nlohmann::json extra = {{"next_epoch", next_epoch}, {"next_batch", next_batch}, {"options", options_json}};
     trainer.SaveCheckpoint(ckpt_path, model_string, extra);

@@ -38,6 +38,8 @@ struct TrainingRunOptions {
   std::vector<std::filesystem::path> val_roots;
   int val_batches = 4;
   int64_t eval_every = 0;      // steps between validations (0: only before and after)
+  // Only the validation of `init` (needs val_roots): writes out/eval.json and trains nothing.
+  bool eval_only = false;
   std::filesystem::path out;
   bool resume = false;         // continue from out/checkpoint.safetensors
   int64_t max_steps = 0;       // stop after this many steps in total (0: all epochs)
