@@ -2,8 +2,8 @@
 // same rendered frames — the backbone's own absolute poses (global anchor), the pure chain of
 // relative poses, Scal3R with the online pose graph, and with loop closure when a loop model is
 // given — and scored against the rendered ground truth: ATE (Sim(3) Umeyama, RMSE), RPE
-// (translation and rotation, delta 1 frame, after the same alignment) and frames/s, as a table on
-// stdout, demo.json and demo.md.
+// (translation and rotation after the same alignment; delta 1 frame in the table, 1, 5 and 10 in
+// demo.json) and frames/s, as a table on stdout, demo.json and demo.md.
 #include <cstdio>
 #include <string>
 #include <thread>
@@ -34,11 +34,14 @@ struct VariantResult {
   bool ran = false;
   std::string skipped_why;
   double ate = 0.0, rpe_trans = 0.0, rpe_rot_deg = 0.0, fps = 0.0;
+  std::vector<std::pair<double, double>> rpe_by_gap;  // (translation, rotation deg) at kGaps
   int64_t frames = 0, keyframes = 0, loops = 0;
 };
 
+const int kGaps[] = {1, 5, 10};
+
 double Score(const std::filesystem::path& gt, const std::filesystem::path& est, TrajectoryMetric metric,
-             PoseRelation relation) {
+             PoseRelation relation, double delta = 1.0) {
   TrajectoryEvaluationOptions e;
   e.metric = metric;
   e.format = TrajectoryFormat::kTum;
@@ -46,7 +49,7 @@ double Score(const std::filesystem::path& gt, const std::filesystem::path& est, 
   e.ape.relation = relation;
   e.rpe.alignment = AlignmentMode::kSim3;
   e.rpe.relation = relation;
-  e.rpe.delta = 1.0;
+  e.rpe.delta = delta;
   return EvaluateTrajectoryFiles(gt, est, e).result.stats.rmse;
 }
 
@@ -66,13 +69,16 @@ int RunDemo(int argc, char** argv) {
                "relative-pose chain, online PGO and PGO + loop closure, scored against the rendered ground truth.",
                "scal3r demo");
   std::string world = "indoor";
-  int frames = 600;
+  int frames = 1000;
+  double fps = 0.0;
   uint64_t seed = 1001;
   std::filesystem::path weights, loop_weights, out = "scal3r_demo";
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   app.add_option("--world", world, "indoor (ring of rooms) or outdoor (streets, figure-8 route)")
       ->check(CLI::IsMember({"indoor", "outdoor"}))->capture_default_str();
   app.add_option("--frames", frames, "Frames of the loop")->check(CLI::Range(8, 1000000))->capture_default_str();
+  app.add_option("--fps", fps, "Frame rate of the rendered camera (default: 10 indoors, so that 1,000 frames lap "
+                 "the ring of rooms once and a half; 30 outdoors)")->check(CLI::PositiveNumber);
   app.add_option("--seed", seed, "World seed (seeds >= 1000 are never used in the embedded model's training)")
       ->capture_default_str();
   app.add_option("--weights", weights, "Model (default: the embedded one, models/" + std::string(kEmbeddedModelFile) + ")");
@@ -88,8 +94,11 @@ int RunDemo(int argc, char** argv) {
     SCAL3R_THROW_CHECK(loop_weights.empty() || std::filesystem::is_regular_file(loop_weights))
         << loop_weights.string() << ": loop weights not found";
     const auto [W, H] = ModelInputSize(weights);
+    if (fps <= 0.0) fps = world == "indoor" ? 10.0 : 30.0;
+    char fps_text[32];
+    std::snprintf(fps_text, sizeof(fps_text), "%g", fps);
     const std::string input = "synth:" + world + "?seed=" + std::to_string(seed) + "&frames=" + std::to_string(frames) +
-                              "&size=" + std::to_string(W) + "x" + std::to_string(H);
+                              "&size=" + std::to_string(W) + "x" + std::to_string(H) + "&fps=" + fps_text;
     std::printf("scal3r demo: %s with %s\n", input.c_str(), weights.string().c_str());
     const std::vector<Variant> variants = {
         {"global_anchor", "backbone's own absolute poses", false, false, false},
@@ -128,6 +137,10 @@ int RunDemo(int argc, char** argv) {
       r.ate = Score(gt, est, TrajectoryMetric::kApe, PoseRelation::kTranslation);
       r.rpe_trans = Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kTranslation);
       r.rpe_rot_deg = Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kRotationAngleDeg);
+      for (const int gap : kGaps) {
+        r.rpe_by_gap.emplace_back(Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kTranslation, gap),
+                                  Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kRotationAngleDeg, gap));
+      }
       results.push_back(r);
     }
     const double anchor = results[0].ran ? results[0].ate : 0.0;
@@ -153,6 +166,11 @@ int RunDemo(int argc, char** argv) {
         j["ate_over_global_anchor"] = anchor > 0 ? r.ate / anchor : 0.0;
         j["rpe_trans_rmse"] = r.rpe_trans;
         j["rpe_rot_deg_rmse"] = r.rpe_rot_deg;
+        nlohmann::ordered_json gaps = nlohmann::ordered_json::object();
+        for (size_t k = 0; k < r.rpe_by_gap.size(); ++k) {
+          gaps[std::to_string(kGaps[k])] = {{"trans_rmse", r.rpe_by_gap[k].first}, {"rot_deg_rmse", r.rpe_by_gap[k].second}};
+        }
+        j["rpe_by_gap"] = gaps;
         j["fps"] = r.fps;
         j["frames"] = r.frames;
         j["keyframes"] = r.keyframes;

@@ -200,6 +200,8 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
     EXPECT_TRUE(v.at("ran").get<bool>()) << v.dump();
     EXPECT_EQ(v.at("frames").get<int>(), 10);
     EXPECT_TRUE(std::isfinite(v.at("ate_rmse").get<double>()) && v.at("ate_rmse").get<double>() > 0.0) << v.dump();
+    EXPECT_DOUBLE_EQ(v.at("rpe_by_gap").at("1").at("trans_rmse").get<double>(), v.at("rpe_trans_rmse").get<double>());
+    EXPECT_GT(v.at("rpe_by_gap").at("5").at("rot_deg_rmse").get<double>(), 0.0);
   }
   EXPECT_DOUBLE_EQ(demo_json["variants"][0]["ate_over_global_anchor"].get<double>(), 1.0);
   EXPECT_FALSE(demo_json["variants"][3]["ran"].get<bool>());  // no loop model given
