@@ -34,7 +34,7 @@ struct VariantResult {
   bool ran = false;
   std::string skipped_why;
   double ate = 0.0, rpe_trans = 0.0, rpe_rot_deg = 0.0, fps = 0.0;
-  std::vector<std::pair<double, double>> rpe_by_gap;  // (translation, rotation deg) at kGaps
+  std::vector<std::pair<int, std::pair<double, double>>> rpe_by_gap;  // gap -> (translation, rotation deg)
   int64_t frames = 0, keyframes = 0, loops = 0;
 };
 
@@ -138,8 +138,9 @@ int RunDemo(int argc, char** argv) {
       r.rpe_trans = Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kTranslation);
       r.rpe_rot_deg = Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kRotationAngleDeg);
       for (const int gap : kGaps) {
-        r.rpe_by_gap.emplace_back(Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kTranslation, gap),
-                                  Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kRotationAngleDeg, gap));
+        if (gap >= r.frames) continue;  // no pair that far apart
+        r.rpe_by_gap.push_back({gap, {Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kTranslation, gap),
+                                      Score(gt, est, TrajectoryMetric::kRpe, PoseRelation::kRotationAngleDeg, gap)}});
       }
       results.push_back(r);
     }
@@ -167,8 +168,8 @@ int RunDemo(int argc, char** argv) {
         j["rpe_trans_rmse"] = r.rpe_trans;
         j["rpe_rot_deg_rmse"] = r.rpe_rot_deg;
         nlohmann::ordered_json gaps = nlohmann::ordered_json::object();
-        for (size_t k = 0; k < r.rpe_by_gap.size(); ++k) {
-          gaps[std::to_string(kGaps[k])] = {{"trans_rmse", r.rpe_by_gap[k].first}, {"rot_deg_rmse", r.rpe_by_gap[k].second}};
+        for (const auto& [gap, e] : r.rpe_by_gap) {
+          gaps[std::to_string(gap)] = {{"trans_rmse", e.first}, {"rot_deg_rmse", e.second}};
         }
         j["rpe_by_gap"] = gaps;
         j["fps"] = r.fps;
