@@ -2,7 +2,8 @@
 // metadata, `scal3r run` without --weights on a few rendered frames of held-out worlds (seeds never
 // used in training), finite outputs, and their depth within a loose bound of the rendered truth and
 // better than a flat prediction.
-// CI never trains; this loads the file from the source tree.
+// CI never trains; this loads the file from the source tree, and is skipped (visibly) while
+// models/ has no model.
 #include <cmath>
 #include <fstream>
 
@@ -22,8 +23,15 @@ const std::filesystem::path kModel = std::filesystem::path(SCAL3R_SOURCE_DIR) / 
 
 class EmbeddedModelTest : public ::testing::Test {
  protected:
-  void SetUp() override { dir_ = testing::MakeTempDir("embedded_model"); }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
+  void SetUp() override {
+    if (!std::filesystem::is_regular_file(kModel)) {
+      GTEST_SKIP() << kModel << " is not committed yet (models/README.md): nothing to check";
+    }
+    dir_ = testing::MakeTempDir("embedded_model");
+  }
+  void TearDown() override {
+    if (!dir_.empty()) std::filesystem::remove_all(dir_);
+  }
   std::filesystem::path dir_;
 };
 

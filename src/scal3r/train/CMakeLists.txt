@@ -6,7 +6,7 @@ target_precompile_headers(scal3r_train REUSE_FROM scal3r_nn)
 
 # Parity with the reference's training step on ../shared/fixtures/train_tiny (or $SCAL3R_TRAIN_FIXTURE).
 scal3r_add_test(MODULE train NAME train_parity_test SRCS train_parity_test.cc DEPS scal3r::train)
-scal3r_add_test(MODULE train NAME tartanair_dataset_test SRCS tartanair_dataset_test.cc DEPS scal3r::train)
+scal3r_add_test(MODULE train NAME tartanair_dataset_test SRCS tartanair_dataset_test.cc DEPS scal3r::train opencv_imgcodecs)
 # CUT3R's own objective (cut3r-training.md section 8 properties, finite differences).
 scal3r_add_test(MODULE train NAME cut3r_loss_test SRCS cut3r_loss_test.cc DEPS scal3r::train)
 # The backbone stage: initialisation, trainable set, overfitting a known scene, resume, depth metrics.

@@ -286,9 +286,12 @@ int64_t BatchLoader::batches_per_epoch() const {
 }
 
 TrainBatch BatchLoader::Build(int64_t epoch, int64_t b) const {
-  // The epoch's sample order: a permutation of the (resized) dataset.
+  // The epoch's sample order as the reference's ResizedDataset ("N @ D") builds it: a seeded
+  // permutation of the whole dataset, tiled to samples_per_epoch. (A permutation of [0, N) taken
+  // modulo the dataset size would only ever visit the first N start frames, i.e. the first few
+  // sequences, whenever N is below the dataset size.)
   std::mt19937_64 order_rng(Mix(options_.seed, static_cast<uint64_t>(epoch)));
-  std::vector<int64_t> order(static_cast<size_t>(options_.samples_per_epoch));
+  std::vector<int64_t> order(static_cast<size_t>(dataset_.size()));
   std::iota(order.begin(), order.end(), 0);
   std::shuffle(order.begin(), order.end(), order_rng);
   std::mt19937_64 batch_rng(Mix(Mix(options_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(b) + 1));
@@ -298,7 +301,7 @@ TrainBatch BatchLoader::Build(int64_t epoch, int64_t b) const {
   for (int k = 0; k < options_.batch_size; ++k) {
     const int64_t slot = (b * options_.batch_size + k) % options_.samples_per_epoch;
     std::mt19937_64 rng(Mix(batch_rng(), static_cast<uint64_t>(k)));
-    samples.push_back(dataset_.Get(order[static_cast<size_t>(slot)] % dataset_.size(), W, H, rng));
+    samples.push_back(dataset_.Get(order[static_cast<size_t>(slot) % order.size()], W, H, rng));
   }
   return MakeBatch(std::move(samples), device_);
 }

@@ -1,12 +1,18 @@
-// The 4-view sampler, the colour jitter and the batch loader's determinism (no data needed).
+// The 4-view sampler, the colour jitter, and the batch loader's epoch order over every sequence
+// (tiny TartanAir folders written by the test).
 #include "scal3r/train/tartanair_dataset.h"
 
 #include <algorithm>
 #include <set>
 
-#include <gtest/gtest.h>
+#include <fstream>
 
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "scal3r/io/npy.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/testing.h"
 
 namespace scal3r {
 namespace train {
@@ -83,6 +89,57 @@ TEST(ColorJitter, IdentityAndSequenceConsistency) {
   bright.brightness = 0.5;
   const std::vector<float> half = bright.Apply(rgb, 2, 2);
   EXPECT_NEAR(half[2], ((200 / 255.0f) * 0.5f - 0.5f) / 0.5f, 1e-6);  // red plane, pixel 2 (R = 200)
+}
+
+// Three raw TartanAir sequences of 6 frames (16x12, constant depth 2, camera sliding along NED x).
+void WriteTinySequences(const std::filesystem::path& root) {
+  for (int q = 0; q < 3; ++q) {
+    const auto dir = root / ("seq_" + std::to_string(q));
+    std::filesystem::create_directories(dir / "image_left");
+    std::filesystem::create_directories(dir / "depth_left");
+    std::ofstream(dir / "intrinsics.txt") << "10 10 7.5 5.5 16 12\n";
+    std::ofstream poses(dir / "pose_left.txt");
+    for (int f = 0; f < 6; ++f) {
+      char stem[16];
+      std::snprintf(stem, sizeof(stem), "%06d", f);
+      cv::Mat img(12, 16, CV_8UC3, cv::Scalar(40 * q, 20 * f, 100));
+      ASSERT_TRUE(cv::imwrite((dir / "image_left" / (std::string(stem) + "_left.png")).string(), img));
+      WriteNpy(dir / "depth_left" / (std::string(stem) + "_left_depth.npy"), {12, 16}, std::vector<float>(12 * 16, 2.0f));
+      poses << 0.1 * f << " 0 0 0 0 0 1\n";
+    }
+  }
+}
+
+TEST(BatchLoader, AnEpochShorterThanTheDatasetStillDrawsFromEverySequence) {
+  const auto root = testing::MakeTempDir("loader_order");
+  WriteTinySequences(root);
+  DatasetOptions d;
+  d.roots = {root};
+  d.resolutions = {{16, 12}};
+  d.aug_crop = 0;
+  d.color_jitter = false;
+  d.sampler.num_views = 2;
+  const TartanAirDataset dataset(d);
+  ASSERT_EQ(dataset.sequences().size(), 3u);
+  LoaderOptions l;
+  l.batch_size = 1;
+  l.samples_per_epoch = 3;  // the "N @ D" resizing, N far below the 15 start frames
+  l.workers = 0;
+  BatchLoader loader(dataset, l, torch::kCPU);
+  std::set<std::string> seen;
+  for (int64_t epoch = 0; epoch < 8; ++epoch) {
+    loader.StartEpoch(epoch);
+    for (int64_t b = 0; b < loader.batches_per_epoch(); ++b) seen.insert(loader.Next().samples[0].sequence);
+  }
+  EXPECT_EQ(seen.size(), 3u) << "an epoch of N samples must be N draws from a permutation of the whole dataset";
+  // The same epoch twice: the same samples (seeded by seed and epoch only).
+  loader.StartEpoch(5);
+  const auto a = loader.Next();
+  loader.StartEpoch(5);
+  const auto b = loader.Next();
+  EXPECT_EQ(a.samples[0].sequence, b.samples[0].sequence);
+  EXPECT_EQ(a.samples[0].views.frames, b.samples[0].views.frames);
+  std::filesystem::remove_all(root);
 }
 
 }  // namespace
