@@ -22,6 +22,7 @@ int RunEval(int argc, char** argv);
 int RunCheckpoint(int argc, char** argv);
 int RunBench(int argc, char** argv);
 int RunTrain(int argc, char** argv);
+int RunTrainLoop(int argc, char** argv);
 int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
@@ -30,6 +31,8 @@ int RunDemo(int argc, char** argv);
 
 // The embedded demonstration model (models/ in the repository; trained on synthetic worlds only).
 constexpr const char* kEmbeddedModelFile = "scal3r-synth.safetensors";
+// Its loop-closure descriptor (DINOv2 + SALAD trained by `scal3r train-loop`), found the same way.
+constexpr const char* kEmbeddedLoopModelFile = "scal3r-synth-loop.safetensors";
 // Where a file of models/ is found: $SCAL3R_MODELS (only there, when set), next to the binary
 // (models/), under the install prefix (<prefix>/share/scal3r/models beside <prefix>/bin), and in the
 // source tree the binary was built from. Throws scal3r::Error listing the places searched.

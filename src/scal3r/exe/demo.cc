@@ -15,7 +15,7 @@
 
 #include "scal3r/eval/trajectory_evaluation.h"
 #include "scal3r/exe/command.h"
-#include "scal3r/io/checkpoint.h"
+#include "scal3r/io/model_metadata.h"
 #include "scal3r/pipeline/reconstruction.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
@@ -53,12 +53,10 @@ double Score(const std::filesystem::path& gt, const std::filesystem::path& est, 
   return EvaluateTrajectoryFiles(gt, est, e).result.stats.rmse;
 }
 
-// The network input size a trained file carries ("scal3r_input"), else 128x96.
+// The network input of a model trained here (128x96 for files without it).
 std::pair<int, int> ModelInputSize(const std::filesystem::path& weights) {
-  for (const auto& [key, value] : LoadCheckpoint(weights).metadata) {
-    int w = 0, h = 0;
-    if (key == "scal3r_input" && ParseWxH(value, &w, &h)) return {w, h};
-  }
+  const ModelMetadata m = ReadModelMetadata(weights);
+  if (m.input_width > 0) return {m.input_width, m.input_height};
   return {128, 96};
 }
 
@@ -82,14 +80,23 @@ int RunDemo(int argc, char** argv) {
   app.add_option("--seed", seed, "World seed (seeds >= 1000 are never used in the embedded model's training)")
       ->capture_default_str();
   app.add_option("--weights", weights, "Model (default: the embedded one, models/" + std::string(kEmbeddedModelFile) + ")");
-  app.add_option("--loop-weights", loop_weights, "Loop-descriptor model for the PGO + loops variant (without one "
-                 "that variant is skipped)");
+  app.add_option("--loop-weights", loop_weights, "Loop-descriptor model for the PGO + loops variant (default "
+                 "with the embedded model: models/" + std::string(kEmbeddedLoopModelFile) + "; without one that variant is skipped)");
   app.add_option("--out", out, "Output folder: one run folder per variant, demo.json, demo.md")->capture_default_str();
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   torch::set_num_threads(threads);
   return RunGuarded([&] {
-    if (weights.empty()) weights = FindModelFile(kEmbeddedModelFile);
+    if (weights.empty()) {
+      weights = FindModelFile(kEmbeddedModelFile);
+      if (loop_weights.empty()) {
+        try {
+          loop_weights = FindModelFile(kEmbeddedLoopModelFile);
+        } catch (const Error&) {
+          // No embedded loop model: the loop variant is skipped and says why.
+        }
+      }
+    }
     SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(weights)) << weights.string() << ": weights not found";
     SCAL3R_THROW_CHECK(loop_weights.empty() || std::filesystem::is_regular_file(loop_weights))
         << loop_weights.string() << ": loop weights not found";

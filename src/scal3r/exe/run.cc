@@ -36,7 +36,11 @@ int RunRun(int argc, char** argv) {
   app.add_flag("--crop", o.crop, "STream3R: centre-crop frames to multiples of 14 instead of resizing them");
   app.add_option("--cache-window", o.cache_window, "STream3R: KV cache of the anchor + the last n frames (0: causal)")
       ->check(CLI::NonNegativeNumber);
-  app.add_option("--loop-weights", o.loop_weights, "dino_salad.ckpt: enables loop closure");
+  app.add_option("--loop-weights", o.loop_weights, "dino_salad.ckpt, or a model of scal3r train-loop: enables loop "
+                 "closure (default with the embedded model: its loop model, models/" +
+                 std::string(kEmbeddedLoopModelFile) + ")");
+  bool no_loop_closure = false;
+  app.add_flag("--no-loop-closure", no_loop_closure, "No loop closure (also not the embedded loop model)");
   app.add_option("--loop-backbone", o.loop_backbone, "dinov2_vitb14_pretrain.pth, if dino_salad.ckpt lacks the backbone");
   app.add_option("--out", o.out, "Output folder")->capture_default_str();
   app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
@@ -58,7 +62,8 @@ int RunRun(int argc, char** argv) {
   app.add_option("--kf-gate", gate, "Keyframe-gated state writes: auto (more than 60 views), on, off")
       ->check(CLI::IsMember({"auto", "on", "off"}))
       ->capture_default_str();
-  app.add_option("--loop-threshold", o.pipeline.loop.similarity_threshold, "Loop similarity threshold")->capture_default_str();
+  app.add_option("--loop-threshold", o.pipeline.loop.similarity_threshold, "Loop similarity threshold (default: the "
+                 "loop model's calibrated one when it has one)")->capture_default_str();
   app.add_option("--loop-gap", o.pipeline.loop.temporal_gap, "Minimum loop gap in frames")->capture_default_str();
   app.add_flag("--skip-pgo", skip_pgo, "Pure chaining of relative poses (no pose graph)");
   app.add_flag("--no-relative-pose", no_relative_pose, "CUT3R's own absolute poses (global-anchor baseline)");
@@ -84,6 +89,17 @@ int RunRun(int argc, char** argv) {
     app.clear();
     if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
     if (embedded) o.weights = weights;
+    o.loop_threshold_from_model = app.get_option("--loop-threshold")->count() == 0;
+    if (no_loop_closure) {
+      o.loop_weights.clear();
+    } else if (embedded && o.loop_weights.empty()) {
+      try {
+        o.loop_weights = FindModelFile(kEmbeddedLoopModelFile);
+        spdlog::info("loop closure: the embedded loop model {}", o.loop_weights.string());
+      } catch (const Error& e) {
+        spdlog::warn("no embedded loop model, loop closure off ({})", e.what());
+      }
+    }
     o.backbone = ResolveBackbone(o);
     o.pipeline.enable_pgo = !skip_pgo;
     o.relative_pose = !no_relative_pose;

@@ -25,6 +25,7 @@ const std::vector<Command>& Commands() {
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
       {"synth", &scal3r::RunSynth, "Render a synthetic sequence with exact ground truth (offscreen)"},
       {"train", &scal3r::RunTrain, "Train a backbone or the relative-pose tokens on TartanAir / synthetic folders"},
+      {"train-loop", &scal3r::RunTrainLoop, "Train the loop-closure descriptor (DINOv2 + SALAD) on synthetic places"},
       {"demo", &scal3r::RunDemo, "Embedded model on a held-out synthetic loop: four variants scored side by side"},
       {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth"},
   };

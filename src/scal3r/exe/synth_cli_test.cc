@@ -173,9 +173,66 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_EQ(nlohmann::json::parse(ReadFileToString(dir_ / "run_native" / "run.json"))
                 .at("options").at("network_input").get<std::string>(), "64x48");
-  // Shipped as float16 under the embedded name, found through SCAL3R_MODELS by run and demo.
+  // The loop descriptor from scratch on the same worlds (train-loop), resumed, re-scored.
+  const auto loop = dir_ / "loop";
+  const std::vector<std::string> loop_common = {"--data", data.string(), "--val-data", val.string(), "--model",
+                                                "loop-d64", "--places", "4", "--images-per-place", "3",
+                                                "--frame-stride", "1", "--val-gap", "4", "--save-every", "2",
+                                                "--threads", "2", "--seed", "3"};
+  args = {"train-loop", "--out", loop.string(), "--steps", "4", "--max-minutes", "0"};
+  args.insert(args.end(), loop_common.begin(), loop_common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("recall@1"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("4/4"), std::string::npos) << r.err;  // progress
+  // A 2-step resume of a 6-step schedule.
+  args = {"train-loop", "--out", loop.string(), "--steps", "6", "--resume"};
+  args.insert(args.end(), loop_common.begin(), loop_common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto loop_report = nlohmann::json::parse(ReadFileToString(loop / "train.json"));
+  EXPECT_EQ(loop_report.at("steps").get<int>(), 6);
+  EXPECT_EQ(loop_report.at("steps_this_run").get<int>(), 2);
+  const double threshold = loop_report.at("threshold").get<double>();
+  EXPECT_GE(threshold, -1.0);
+  EXPECT_LE(threshold, 1.0);
+  for (const char* method : {"salad", "mean_tokens", "thumbnail"}) {
+    const double r1 = loop_report.at("final_eval").at(method).at("recall1").get<double>();
+    EXPECT_GE(r1, 0.0);
+    EXPECT_LE(r1, loop_report.at("final_eval").at(method).at("recall5").get<double>() + 1e-12) << method;
+  }
+  args = {"train-loop", "--init", (loop / "model.safetensors").string(), "--eval-only", "--out",
+          (dir_ / "loop_eval").string()};
+  args.insert(args.end(), loop_common.begin(), loop_common.end());
+  r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto loop_eval = nlohmann::json::parse(ReadFileToString(dir_ / "loop_eval" / "eval.json"));
+  EXPECT_DOUBLE_EQ(loop_eval.at("salad").at("recall1").get<double>(),
+                   loop_report.at("final_eval").at("salad").at("recall1").get<double>());
+  EXPECT_NEAR(loop_eval.at("threshold").get<double>(), threshold, 1e-5);
+  r = testing::RunScal3r({"train-loop", "--model", "loop-d100", "--data", data.string(), "--out",
+                          (dir_ / "bad_loop").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("loop-d100"), std::string::npos) << r.err;
+  // `scal3r run` reads the loop model's input size and calibrated threshold; --loop-threshold wins.
+  r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=4&size=96x64", "--weights",
+                          (rp / "model.safetensors").string(), "--loop-weights", (loop / "model.safetensors").string(),
+                          "--out", (dir_ / "run_loop").string(), "--threads", "2"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto run_options = nlohmann::json::parse(ReadFileToString(dir_ / "run_loop" / "run.json")).at("options");
+  EXPECT_TRUE(run_options.at("loop_closure").get<bool>());
+  EXPECT_EQ(run_options.at("descriptor_size").get<int>(), 112);
+  EXPECT_NEAR(run_options.at("loop_threshold").get<double>(), threshold, 1e-5);
+  r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=4&size=96x64", "--weights",
+                          (rp / "model.safetensors").string(), "--loop-weights", (loop / "model.safetensors").string(),
+                          "--loop-threshold", "0.5", "--out", (dir_ / "run_loop2").string(), "--threads", "2"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  run_options = nlohmann::json::parse(ReadFileToString(dir_ / "run_loop2" / "run.json")).at("options");
+  EXPECT_DOUBLE_EQ(run_options.at("loop_threshold").get<double>(), 0.5);
+  // Shipped as float16 under the embedded names, found through SCAL3R_MODELS by run and demo.
   const auto models = dir_ / "models";
   std::filesystem::create_directories(models);
+  std::filesystem::copy_file(loop / "model.safetensors", models / "scal3r-synth-loop.safetensors");
   r = testing::RunScal3r({"checkpoint", "convert", (rp / "model.safetensors").string(),
                           (models / "scal3r-synth.safetensors").string(), "--dtype", "float16"}, dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -184,6 +241,9 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   ::setenv("SCAL3R_MODELS", models.c_str(), 1);
   r = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4&size=96x64", "--out",
                           (dir_ / "run_embedded").string(), "--threads", "2"}, dir_);
+  const auto no_loops = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4&size=96x64",
+                                            "--no-loop-closure", "--out", (dir_ / "run_no_loops").string(),
+                                            "--threads", "2"}, dir_);
   const auto demo = testing::RunScal3r({"demo", "--frames", "10", "--out", (dir_ / "demo").string(), "--threads", "2"}, dir_);
   ::setenv("SCAL3R_MODELS", (dir_ / "nowhere").c_str(), 1);
   const auto missing = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4", "--out",
@@ -192,10 +252,16 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("embedded demonstration model"), std::string::npos) << r.err;
   EXPECT_EQ(CountLines(dir_ / "run_embedded" / "trajectory.tum"), 4);
+  // The embedded loop model comes with the embedded model; --no-loop-closure leaves it out.
+  EXPECT_TRUE(nlohmann::json::parse(ReadFileToString(dir_ / "run_embedded" / "run.json"))
+                  .at("options").at("loop_closure").get<bool>());
+  ASSERT_EQ(no_loops.exit_code, 0) << no_loops.err;
+  EXPECT_FALSE(nlohmann::json::parse(ReadFileToString(dir_ / "run_no_loops" / "run.json"))
+                   .at("options").at("loop_closure").get<bool>());
   ASSERT_EQ(demo.exit_code, 0) << demo.err;
   const auto demo_json = nlohmann::json::parse(ReadFileToString(dir_ / "demo" / "demo.json"));
   ASSERT_EQ(demo_json.at("variants").size(), 4u);
-  for (int k = 0; k < 3; ++k) {
+  for (int k = 0; k < 4; ++k) {
     const auto& v = demo_json["variants"][k];
     EXPECT_TRUE(v.at("ran").get<bool>()) << v.dump();
     EXPECT_EQ(v.at("frames").get<int>(), 10);
@@ -204,7 +270,6 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
     EXPECT_GT(v.at("rpe_by_gap").at("5").at("rot_deg_rmse").get<double>(), 0.0);
   }
   EXPECT_DOUBLE_EQ(demo_json["variants"][0]["ate_over_global_anchor"].get<double>(), 1.0);
-  EXPECT_FALSE(demo_json["variants"][3]["ran"].get<bool>());  // no loop model given
   EXPECT_NE(demo.out.find("| pgo (Scal3R: online pose graph) |"), std::string::npos) << demo.out;
   EXPECT_EQ(CountLines(dir_ / "demo" / "chain" / "groundtruth.tum"), 10);
   EXPECT_EQ(missing.exit_code, 2);

@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/io/model_metadata.h"
 #include "scal3r/io/npy.h"
 #include "scal3r/io/ply_writer.h"
 #include "scal3r/io/trajectory_io.h"
@@ -176,11 +177,9 @@ RunBackbone ResolveRunBackbone(const ReconstructionOptions& o) {
   } else {
     SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
     if (o.size == 0) {
-      for (const auto& [key, value] : LoadCheckpoint(o.weights).metadata) {
-        if (key != "scal3r_input") continue;
-        SCAL3R_THROW_CHECK(ParseWxH(value, &b.input_width, &b.input_height) && b.input_width > 0 && b.input_height > 0)
-            << o.weights.string() << ": metadata scal3r_input '" << value << "' is not WxH";
-      }
+      const ModelMetadata m = ReadModelMetadata(o.weights);
+      b.input_width = m.input_width;
+      b.input_height = m.input_height;
     }
   }
   return b;
@@ -374,7 +373,8 @@ class RunOutputWriter {
 };
 
 nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBackbone& b, bool relative_pose,
-                                     bool loop_closure) {
+                                     const OnlinePipelineOptions& pipeline) {
+  const bool loop_closure = pipeline.enable_loop_closure;
   const char* gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOn    ? "on"
                      : o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off"
                                                                             : "auto";
@@ -388,6 +388,8 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
+          {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
+          {"descriptor_size", pipeline.descriptor_size},
           {"kf_window", o.pipeline.buffer.kf_window},
           {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
           {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
@@ -422,6 +424,12 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
     lo.device = device;
     loop_model = nn::LoadLoopDescriptorModel(o.loop_weights, o.loop_backbone, lo);
     pipeline_options.enable_loop_closure = true;
+    const nn::SaladOptions& salad = loop_model->aggregator->options;
+    pipeline_options.loop.index.dimension = salad.num_clusters * salad.cluster_dim + salad.token_dim;
+    // A loop model of `scal3r train-loop` names its input size and calibrated threshold.
+    const ModelMetadata m = ReadModelMetadata(o.loop_weights);
+    if (m.loop_input > 0) pipeline_options.descriptor_size = m.loop_input;
+    if (m.loop_threshold && o.loop_threshold_from_model) pipeline_options.loop.similarity_threshold = *m.loop_threshold;
   }
   const int64_t expected_frames = source->size_hint();
   int64_t expected_views = expected_frames;
@@ -452,7 +460,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
   std::vector<Rigid3d> poses = pipeline.Finalize();
   if (!relative_pose) poses = absolute;
   writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
-                OptionsReport(o, b, relative_pose, pipeline_options.enable_loop_closure),
+                OptionsReport(o, b, relative_pose, pipeline_options),
                 {preprocessor.height(), preprocessor.width()}, total, &summary);
   return summary;
 }

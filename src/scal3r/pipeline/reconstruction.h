@@ -23,6 +23,9 @@ struct ReconstructionOptions {
   std::filesystem::path model_config;  // STream3R: config.json (default: next to the weights)
   std::filesystem::path loop_weights;   // dino_salad.ckpt (enables loop closure)
   std::filesystem::path loop_backbone;  // dinov2_vitb14_pretrain.pth, when dino_salad lacks it
+  // A loop model trained by `scal3r train-loop` carries its input size (always used) and a
+  // calibrated similarity threshold, used instead of pipeline.loop.similarity_threshold unless false.
+  bool loop_threshold_from_model = true;
   std::filesystem::path out = "scal3r_out";
   FrameSourceOptions frames;
   int size = 0;              // 0: the backbone's (CUT3R 512, or 224; STream3R 518, a multiple of 14)

@@ -1,0 +1,23 @@
+// Settings a model file trained here carries in its safetensors metadata, read in one place:
+// "scal3r_input" = "WxH" (the network input of a backbone trained by `scal3r train`; frames are
+// resized and centre-cropped to it), "scal3r_loop_input" = the square descriptor input of a loop
+// model trained by `scal3r train-loop`, "scal3r_loop_threshold" = its similarity threshold
+// calibrated on held-out revisits. Files without them (official checkpoints) read as unset.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+
+namespace scal3r {
+
+struct ModelMetadata {
+  int input_width = 0, input_height = 0;  // 0: unset
+  int loop_input = 0;                     // 0: unset
+  std::optional<double> loop_threshold;
+};
+
+// Throws scal3r::Error naming the file and key for a value that does not parse (or is not
+// positive; a threshold outside [-1, 1]), and for an unreadable file.
+ModelMetadata ReadModelMetadata(const std::filesystem::path& path);
+
+}  // namespace scal3r
