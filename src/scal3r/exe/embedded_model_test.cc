@@ -1,7 +1,9 @@
-// The committed demonstration model (models/scal3r-synth.safetensors) as a user meets it: its
-// metadata, `scal3r run` without --weights on a few rendered frames of held-out worlds (seeds never
-// used in training), finite outputs, and their depth within a loose bound of the rendered truth and
-// better than a flat prediction.
+// The committed demonstration models (models/scal3r-synth.safetensors and its loop model
+// scal3r-synth-loop.safetensors) as a user meets them: their metadata, `scal3r run` without
+// --weights on a few rendered frames of held-out worlds (seeds never used in training), finite
+// outputs, their depth within a loose bound of the rendered truth and better than a flat
+// prediction, loop closure on by default, and the loop model's recall on a held-out revisit above
+// a thumbnail baseline.
 // CI never trains; this loads the file from the source tree, and is skipped (visibly) while
 // models/ has no model.
 #include <cmath>
@@ -20,6 +22,8 @@ namespace scal3r {
 namespace {
 
 const std::filesystem::path kModel = std::filesystem::path(SCAL3R_SOURCE_DIR) / "models" / "scal3r-synth.safetensors";
+const std::filesystem::path kLoopModel =
+    std::filesystem::path(SCAL3R_SOURCE_DIR) / "models" / "scal3r-synth-loop.safetensors";
 
 class EmbeddedModelTest : public ::testing::Test {
  protected:
@@ -93,7 +97,8 @@ DepthScore ScoreDepth(const std::filesystem::path& data, const std::filesystem::
   return s;
 }
 
-DepthScore RenderAndRun(const std::filesystem::path& dir, const std::string& world, const std::string& seed, int frames) {
+DepthScore RenderAndRun(const std::filesystem::path& dir, const std::string& world, const std::string& seed, int frames,
+                        nlohmann::json* run_options) {
   const auto data = dir / (world + "_data"), run = dir / (world + "_run");
   auto r = testing::RunScal3r({"synth", "--world", world, "--seed", seed, "--frames", std::to_string(frames), "--size",
                                "128x96", "--layout", "tartanair", "--out", data.string()}, dir);
@@ -103,23 +108,53 @@ DepthScore RenderAndRun(const std::filesystem::path& dir, const std::string& wor
                           "--threads", "2"}, dir);
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("embedded demonstration model"), std::string::npos) << r.err;
+  *run_options = nlohmann::json::parse(ReadFileToString(run / "run.json")).at("options");
   return ScoreDepth(data, run, frames);
 }
 
-TEST_F(EmbeddedModelTest, RunsWithoutWeightsOnAHeldOutRoom) {
-  ASSERT_TRUE(std::filesystem::is_regular_file(kModel));
-  const DepthScore room = RenderAndRun(dir_, "indoor", "2001", 8);
-  EXPECT_EQ(room.frames, 8);
-  EXPECT_LT(room.abs_rel, 0.35);
-  EXPECT_LT(room.abs_rel, room.flat_abs_rel) << room.abs_rel << " vs flat " << room.flat_abs_rel;
+struct HeldOutWorld {
+  const char* world;
+  const char* seed;
+};
+
+class EmbeddedModelWorldTest : public EmbeddedModelTest, public ::testing::WithParamInterface<HeldOutWorld> {};
+
+TEST_P(EmbeddedModelWorldTest, RunsWithoutWeightsAndBeatsFlatDepth) {
+  nlohmann::json options;
+  const DepthScore score = RenderAndRun(dir_, GetParam().world, GetParam().seed, 8, &options);
+  EXPECT_EQ(score.frames, 8);
+  EXPECT_LT(score.abs_rel, 0.35);
+  EXPECT_LT(score.abs_rel, score.flat_abs_rel) << score.abs_rel << " vs flat " << score.flat_abs_rel;
+  EXPECT_EQ(options.at("network_input").get<std::string>(), "128x96");
+  // The embedded loop model comes with it.
+  EXPECT_EQ(options.at("loop_closure").get<bool>(), std::filesystem::is_regular_file(kLoopModel));
 }
 
-TEST_F(EmbeddedModelTest, RunsWithoutWeightsOnAHeldOutStreet) {
-  ASSERT_TRUE(std::filesystem::is_regular_file(kModel));
-  const DepthScore street = RenderAndRun(dir_, "outdoor", "2002", 8);
-  EXPECT_EQ(street.frames, 8);
-  EXPECT_LT(street.abs_rel, 0.35);
-  EXPECT_LT(street.abs_rel, street.flat_abs_rel) << street.abs_rel << " vs flat " << street.flat_abs_rel;
+INSTANTIATE_TEST_SUITE_P(HeldOut, EmbeddedModelWorldTest,
+                         ::testing::Values(HeldOutWorld{"indoor", "2001"}, HeldOutWorld{"outdoor", "2002"}),
+                         [](const auto& info) { return std::string(info.param.world); });
+
+TEST_F(EmbeddedModelTest, LoopModelNamesItsInputAndThresholdAndFindsAHeldOutRevisit) {
+  if (!std::filesystem::is_regular_file(kLoopModel)) GTEST_SKIP() << kLoopModel << " is not committed yet";
+  EXPECT_LT(std::filesystem::file_size(kLoopModel), 25u * 1000 * 1000);
+  const Checkpoint c = LoadCheckpoint(kLoopModel);
+  std::map<std::string, std::string> meta(c.metadata.begin(), c.metadata.end());
+  EXPECT_EQ(meta["scal3r_loop_input"], "112");
+  const double threshold = std::stod(meta.at("scal3r_loop_threshold"));
+  EXPECT_GT(threshold, 0.0);
+  EXPECT_LT(threshold, 1.0);
+  // A held-out ring (seed never used in training) lapped once: recall@1 over its revisits.
+  const auto data = dir_ / "loop_data";
+  auto r = testing::RunScal3r({"synth", "--world", "indoor", "--seed", "2003", "--frames", "700", "--fps", "10",
+                               "--size", "128x96", "--layout", "tartanair", "--out", data.string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = testing::RunScal3r({"train-loop", "--eval-only", "--init", kLoopModel.string(), "--val-data", data.string(),
+                          "--val-gap", "100", "--out", (dir_ / "loop_eval").string(), "--threads", "2"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto eval = nlohmann::json::parse(ReadFileToString(dir_ / "loop_eval" / "eval.json"));
+  EXPECT_GT(eval.at("salad").at("queries").get<int>(), 10);
+  EXPECT_GT(eval.at("salad").at("recall1").get<double>(), 0.8) << eval.dump();
+  EXPECT_GE(eval.at("salad").at("recall1").get<double>(), eval.at("thumbnail").at("recall1").get<double>()) << eval.dump();
 }
 
 }  // namespace

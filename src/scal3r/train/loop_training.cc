@@ -15,6 +15,7 @@
 #include "scal3r/io/safetensors.h"
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
+#include "scal3r/train/adamw_checkpoint.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
@@ -30,8 +31,6 @@ std::string FormatDouble(double value, int digits = 6) {
   std::snprintf(buffer, sizeof(buffer), "%.*g", digits, value);
   return buffer;
 }
-
-std::string StateKey(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
 
 // Sample points of a frame in its camera: (u, v) at the centres of a grid_width x grid_height
 // grid, valid depth only.
@@ -586,7 +585,7 @@ LoopTrainingSummary RunLoopTraining(const LoopTrainingRunOptions& o,
 
   // AdamW, two groups as the backbone trainer (decay: matrices; none: biases, norms, tokens).
   std::vector<torch::Tensor> decay, no_decay;
-  std::vector<std::pair<std::string, torch::Tensor>> named;
+  NamedTensors named;
   for (const auto& item : model->named_parameters()) {
     const std::string& name = item.key();
     const torch::Tensor& p = item.value();
@@ -602,39 +601,13 @@ LoopTrainingSummary RunLoopTraining(const LoopTrainingRunOptions& o,
 
   int64_t step = 0;
   if (o.resume) {
-    torch::NoGradGuard no_grad;
-    const int64_t adam_steps = resume_meta.value("adam_steps", int64_t{0});
-    for (auto& [name, p] : named) {
-      const CheckpointTensor* t = resume_ckpt->FindTensor("param/" + name);
-      SCAL3R_THROW_CHECK(t != nullptr && t->view.shape == p.sizes().vec())
-          << ckpt_path.string() << ": no tensor param/" << name << " of shape " << p.sizes();
-      p.copy_(nn::TensorFromView(t->view));
-      const CheckpointTensor* m = resume_ckpt->FindTensor("exp_avg/" + name);
-      const CheckpointTensor* v = resume_ckpt->FindTensor("exp_avg_sq/" + name);
-      if (m != nullptr && v != nullptr && adam_steps > 0) {
-        auto state = std::make_unique<torch::optim::AdamWParamState>();
-        state->step(adam_steps);
-        state->exp_avg(nn::TensorFromView(m->view));
-        state->exp_avg_sq(nn::TensorFromView(v->view));
-        optimizer.state()[StateKey(p)] = std::move(state);
-      }
-    }
+    RestoreAdamWCheckpoint(*resume_ckpt, ckpt_path, named, resume_meta.value("adam_steps", int64_t{0}), &optimizer);
     step = resume_meta.value("step", int64_t{0});
     say("resumed at step " + std::to_string(step));
   }
   const auto save_checkpoint = [&]() {
-    std::vector<SafetensorsEntry> entries;
     int64_t adam_steps = 0;
-    for (const auto& [name, p] : named) {
-      entries.push_back({"param/" + name, nn::ViewOfTensor(p)});
-      const auto it = optimizer.state().find(StateKey(p));
-      if (it != optimizer.state().end()) {
-        const auto& s = static_cast<const torch::optim::AdamWParamState&>(*it->second);
-        entries.push_back({"exp_avg/" + name, nn::ViewOfTensor(s.exp_avg())});
-        entries.push_back({"exp_avg_sq/" + name, nn::ViewOfTensor(s.exp_avg_sq())});
-        adam_steps = s.step();
-      }
-    }
+    const std::vector<SafetensorsEntry> entries = AdamWCheckpointEntries(named, optimizer, &adam_steps);
     const nlohmann::json meta = {{"step", step}, {"adam_steps", adam_steps}, {"model", preset}};
     WriteSafetensors(ckpt_path, entries, {{"scal3r_loop_train", meta.dump()}});
   };

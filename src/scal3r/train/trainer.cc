@@ -1,5 +1,7 @@
 #include "scal3r/train/trainer.h"
 
+#include "scal3r/train/adamw_checkpoint.h"
+
 #include <cmath>
 
 #include "scal3r/io/checkpoint.h"
@@ -11,12 +13,6 @@
 
 namespace scal3r {
 namespace train {
-namespace {
-
-std::string StateKey(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
-
-}  // namespace
-
 bool OptimizerOptions::Check() const {
   SCAL3R_CHECK_OPTION_GT(lr, 0.0);
   SCAL3R_CHECK_OPTION_GE(min_lr, 0.0);
@@ -193,18 +189,8 @@ StepStats Trainer::StepBackbone(const std::vector<torch::Tensor>& images, const 
 
 void Trainer::SaveCheckpoint(const std::filesystem::path& path, const std::string& model_string,
                              const nlohmann::json& extra) const {
-  std::vector<SafetensorsEntry> entries;
   int64_t adam_steps = 0;
-  for (const auto& [name, p] : trainable_) {
-    entries.push_back({"param/" + name, nn::ViewOfTensor(p)});
-    const auto it = optimizer_->state().find(StateKey(p));
-    if (it != optimizer_->state().end()) {
-      const auto& s = static_cast<const torch::optim::AdamWParamState&>(*it->second);
-      entries.push_back({"exp_avg/" + name, nn::ViewOfTensor(s.exp_avg())});
-      entries.push_back({"exp_avg_sq/" + name, nn::ViewOfTensor(s.exp_avg_sq())});
-      adam_steps = s.step();
-    }
-  }
+  const std::vector<SafetensorsEntry> entries = AdamWCheckpointEntries(trainable_, *optimizer_, &adam_steps);
   nlohmann::json meta = extra;
   meta["step"] = step_;
   meta["adam_steps"] = adam_steps;
@@ -218,23 +204,7 @@ nlohmann::json Trainer::LoadCheckpoint(const std::filesystem::path& path) {
     if (k == "scal3r_train") meta = nlohmann::json::parse(v);
   }
   SCAL3R_THROW_CHECK(meta.is_object()) << path.string() << ": not a scal3r training checkpoint (no scal3r_train metadata)";
-  torch::NoGradGuard no_grad;
-  const int64_t adam_steps = meta.value("adam_steps", int64_t{0});
-  for (const auto& [name, p] : trainable_) {
-    const CheckpointTensor* t = ckpt.FindTensor("param/" + name);
-    SCAL3R_THROW_CHECK(t != nullptr) << path.string() << ": no tensor param/" << name;
-    SCAL3R_THROW_CHECK(t->view.shape == p.sizes().vec()) << path.string() << ": param/" << name << " has another shape";
-    p.copy_(nn::TensorFromView(t->view).to(p.device()));
-    const CheckpointTensor* m = ckpt.FindTensor("exp_avg/" + name);
-    const CheckpointTensor* v = ckpt.FindTensor("exp_avg_sq/" + name);
-    if (m != nullptr && v != nullptr && adam_steps > 0) {
-      auto state = std::make_unique<torch::optim::AdamWParamState>();
-      state->step(adam_steps);
-      state->exp_avg(nn::TensorFromView(m->view).to(p.device()));
-      state->exp_avg_sq(nn::TensorFromView(v->view).to(p.device()));
-      optimizer_->state()[StateKey(p)] = std::move(state);
-    }
-  }
+  RestoreAdamWCheckpoint(ckpt, path, trainable_, meta.value("adam_steps", int64_t{0}), optimizer_.get());
   step_ = meta.value("step", int64_t{0});
   return meta;
 }

@@ -1,0 +1,35 @@
+// What both trainers (train/trainer.h, train/loop_training.h) write into and read back from a
+// resumable safetensors checkpoint: each trainable tensor as "param/<name>" and its AdamW moments
+// as "exp_avg/<name>" and "exp_avg_sq/<name>", with the optimiser's step count kept by the caller
+// in the checkpoint's JSON metadata.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "scal3r/io/checkpoint.h"
+#include "scal3r/io/safetensors.h"
+
+namespace scal3r {
+namespace train {
+
+// As in backbone_training.h (the same alias).
+using NamedTensors = std::vector<std::pair<std::string, torch::Tensor>>;
+
+// The entries of `tensors` and their moments (tensors AdamW has not stepped yet have none); the
+// optimiser's step count goes to *adam_steps (0 before the first step).
+std::vector<SafetensorsEntry> AdamWCheckpointEntries(const NamedTensors& tensors, const torch::optim::AdamW& optimizer,
+                                                     int64_t* adam_steps);
+
+// Copies "param/<name>" into each tensor and, when adam_steps > 0 and both moments are stored,
+// installs them as the optimiser's state. Throws scal3r::Error naming `path` and the key for a
+// missing tensor or another shape.
+void RestoreAdamWCheckpoint(const Checkpoint& checkpoint, const std::filesystem::path& path,
+                            const NamedTensors& tensors, int64_t adam_steps, torch::optim::AdamW* optimizer);
+
+}  // namespace train
+}  // namespace scal3r
