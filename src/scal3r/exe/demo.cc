@@ -152,8 +152,9 @@ int RunDemo(int argc, char** argv) {
       results.push_back(r);
     }
     const double anchor = results[0].ran ? results[0].ate : 0.0;
-    std::string table = "| variant | ATE (m, Sim(3)) | ATE / global anchor | RPE trans (m) | RPE rot (deg) | frames/s |\n"
-                        "|---|---|---|---|---|---|\n";
+    const double chain = results[1].ran ? results[1].ate : 0.0;
+    std::string table = "| variant | ATE (m, Sim(3)) | ATE / global anchor | ATE / chain | RPE trans (m) | RPE rot (deg) | "
+                        "loops | frames/s |\n|---|---|---|---|---|---|---|---|\n";
     nlohmann::ordered_json json;
     json["input"] = input;
     json["weights"] = weights.string();
@@ -161,10 +162,11 @@ int RunDemo(int argc, char** argv) {
     for (const VariantResult& r : results) {
       char row[512];
       if (r.ran) {
-        std::snprintf(row, sizeof(row), "| %s (%s) | %.3f | %.2f | %.4f | %.3f | %.1f |\n", r.name.c_str(),
-                      r.description.c_str(), r.ate, anchor > 0 ? r.ate / anchor : 0.0, r.rpe_trans, r.rpe_rot_deg, r.fps);
+        std::snprintf(row, sizeof(row), "| %s (%s) | %.3f | %.2f | %.2f | %.4f | %.3f | %lld | %.1f |\n", r.name.c_str(),
+                      r.description.c_str(), r.ate, anchor > 0 ? r.ate / anchor : 0.0, chain > 0 ? r.ate / chain : 0.0,
+                      r.rpe_trans, r.rpe_rot_deg, static_cast<long long>(r.loops), r.fps);
       } else {
-        std::snprintf(row, sizeof(row), "| %s (%s) | skipped: %s | | | | |\n", r.name.c_str(), r.description.c_str(),
+        std::snprintf(row, sizeof(row), "| %s (%s) | skipped: %s | | | | | | |\n", r.name.c_str(), r.description.c_str(),
                       r.skipped_why.c_str());
       }
       table += row;
@@ -172,6 +174,7 @@ int RunDemo(int argc, char** argv) {
       if (r.ran) {
         j["ate_rmse"] = r.ate;
         j["ate_over_global_anchor"] = anchor > 0 ? r.ate / anchor : 0.0;
+        j["ate_over_chain"] = chain > 0 ? r.ate / chain : 0.0;
         j["rpe_trans_rmse"] = r.rpe_trans;
         j["rpe_rot_deg_rmse"] = r.rpe_rot_deg;
         nlohmann::ordered_json gaps = nlohmann::ordered_json::object();
