@@ -10,6 +10,7 @@
 
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
+#include "scal3r/io/model_metadata.h"
 #include "scal3r/io/safetensors.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
@@ -91,7 +92,8 @@ TensorView ToHalf(const TensorView& view) {
   return half;
 }
 
-int Convert(const std::string& in, const std::string& out, const std::string& prefix, const std::string& dtype) {
+int Convert(const std::string& in, const std::string& out, const std::string& prefix, const std::string& dtype,
+            const std::vector<std::string>& set_metadata) {
   const Checkpoint checkpoint = LoadCheckpoint(in);
   std::vector<SafetensorsEntry> entries;
   const auto cast = [&](const TensorView& v) { return dtype == "float16" ? ToHalf(v) : v; };
@@ -120,7 +122,28 @@ int Convert(const std::string& in, const std::string& out, const std::string& pr
   if (!has("format")) metadata.emplace_back("format", "pt");
   if (const auto model = checkpoint.ModelString(); model && !has("model")) metadata.emplace_back("model", *model);
   metadata.emplace_back("scal3r_source", std::filesystem::path(in).filename().string());
-  WriteSafetensors(out, entries, metadata);
+  // --metadata KEY=VALUE: added, or replacing the source's value.
+  for (const std::string& kv : set_metadata) {
+    const size_t eq = kv.find('=');
+    SCAL3R_THROW_CHECK(eq != std::string::npos && eq > 0) << "--metadata '" << kv << "' is not KEY=VALUE";
+    const std::string key = kv.substr(0, eq), value = kv.substr(eq + 1);
+    SCAL3R_THROW_CHECK(key != "__metadata__") << "--metadata: the key __metadata__ is reserved";
+    bool replaced = false;
+    for (auto& [k, v] : metadata) {
+      if (k == key) v = value, replaced = true;
+    }
+    if (!replaced) metadata.emplace_back(key, value);
+  }
+  // What a scal3r_* key means is checked by its reader: fail before `out` is written.
+  const std::filesystem::path staged = out + ".partial";
+  WriteSafetensors(staged, entries, metadata);
+  try {
+    ReadModelMetadata(staged);
+  } catch (...) {
+    std::filesystem::remove(staged);
+    throw;
+  }
+  std::filesystem::rename(staged, out);
   std::printf("wrote %s: %zu tensors%s%s\n", out.c_str(), entries.size(),
               checkpoint.ModelString() ? ", model string kept" : "", dtype == "float16" ? ", float16" : "");
   return kExitSuccess;
@@ -151,10 +174,14 @@ int RunCheckpoint(int argc, char** argv) {
                       "back to the model's float32)")
       ->check(CLI::IsMember({"keep", "float16"}))->capture_default_str();
 
+  std::vector<std::string> set_metadata;
+  convert->add_option("--metadata", set_metadata, "KEY=VALUE, repeatable: set a safetensors metadata entry (e.g. "
+                      "scal3r_min_confidence=0 for a model whose confidences are not calibrated like the reference's)");
+
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     if (inspect->parsed()) return Inspect(inspect_file, inspect_json);
-    return Convert(convert_in, convert_out, prefix, dtype);
+    return Convert(convert_in, convert_out, prefix, dtype, set_metadata);
   });
 }
 

@@ -133,5 +133,26 @@ TEST_F(CheckpointCliTest, FailedConvertKeepsExistingOutput) {
   EXPECT_EQ(ReadFileToString(out), "previous");
 }
 
+TEST_F(CheckpointCliTest, ConvertSetsMetadataAndRejectsABadValueBeforeWriting) {
+  SCAL3R_SKIP_IF_MISSING(FixtureDir() / "expected.json");
+  const auto source = FixtureDir() / "zip_nested.pth";
+  const auto out = dir_ / "meta.safetensors";
+  testing::CliResult r = Run({"checkpoint", "convert", source.string(), out.string(), "--metadata",
+                              "scal3r_min_confidence=0", "--metadata", "note=a=b"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json values = Inspect(out).at("values");
+  EXPECT_EQ(values.at("__metadata__/scal3r_min_confidence"), "0");
+  EXPECT_EQ(values.at("__metadata__/note"), "a=b");
+  // A value its reader rejects, or no '=': exit 2 naming it, the existing output kept, nothing staged.
+  std::ofstream(dir_ / "keep.safetensors") << "previous";
+  for (const char* bad : {"scal3r_min_confidence=-2", "no_equals_sign"}) {
+    r = Run({"checkpoint", "convert", source.string(), (dir_ / "keep.safetensors").string(), "--metadata", bad});
+    EXPECT_EQ(r.exit_code, 2) << bad;
+    EXPECT_NE(r.err.find(std::string(bad).substr(0, 10)), std::string::npos) << r.err;
+    EXPECT_EQ(ReadFileToString(dir_ / "keep.safetensors"), "previous");
+    EXPECT_FALSE(std::filesystem::exists(dir_ / "keep.safetensors.partial"));
+  }
+}
+
 }  // namespace
 }  // namespace scal3r

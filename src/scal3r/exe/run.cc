@@ -90,6 +90,7 @@ int RunRun(int argc, char** argv) {
     if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
     if (embedded) o.weights = weights;
     o.loop_threshold_from_model = app.get_option("--loop-threshold")->count() == 0;
+    o.confidence_from_model = app.get_option("--point-confidence")->count() == 0;
     if (no_loop_closure) {
       o.loop_weights.clear();
     } else if (embedded && o.loop_weights.empty()) {

@@ -1,5 +1,6 @@
 #include "scal3r/io/model_metadata.h"
 
+#include <cmath>
 #include <cstdlib>
 
 #include "scal3r/io/checkpoint.h"
@@ -26,6 +27,12 @@ ModelMetadata ReadModelMetadata(const std::filesystem::path& path) {
       SCAL3R_THROW_CHECK(!value.empty() && *end == '\0' && v >= -1.0 && v <= 1.0)
           << path.string() << ": metadata scal3r_loop_threshold '" << value << "' is not a similarity in [-1, 1]";
       m.loop_threshold = v;
+    } else if (key == "scal3r_min_confidence") {
+      char* end = nullptr;
+      const double v = std::strtod(value.c_str(), &end);
+      SCAL3R_THROW_CHECK(!value.empty() && *end == '\0' && v >= 0.0 && std::isfinite(v))
+          << path.string() << ": metadata scal3r_min_confidence '" << value << "' is not a confidence >= 0";
+      m.min_confidence = v;
     }
   }
   return m;

@@ -395,15 +395,23 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
           {"num_init_frames", o.pipeline.keyframes.num_init_frames},
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
+          {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
           {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", b.model_string}};
 }
 
 }  // namespace
 
-ReconstructionSummary RunReconstruction(const ReconstructionOptions& o,
+ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
                                         const std::function<void(int64_t, int64_t)>& progress) {
-  SCAL3R_THROW_CHECK(o.Check()) << "invalid ReconstructionOptions";
-  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(o.weights)) << o.weights.string() << ": weights not found";
+  SCAL3R_THROW_CHECK(options.Check()) << "invalid ReconstructionOptions";
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(options.weights))
+      << options.weights.string() << ": weights not found";
+  // The settings a model trained here carries replace the defaults (ReconstructionOptions says when).
+  ReconstructionOptions o = options;
+  if (const ModelMetadata m = ReadModelMetadata(o.weights); m.min_confidence && o.confidence_from_model) {
+    o.pipeline.keyframes.min_confidence = *m.min_confidence;
+    o.point_confidence = *m.min_confidence;
+  }
   RunBackbone b = ResolveRunBackbone(o);
   const Timer total;
   auto source = OpenReconstructionInput(o);

@@ -26,6 +26,9 @@ struct ReconstructionOptions {
   // A loop model trained by `scal3r train-loop` carries its input size (always used) and a
   // calibrated similarity threshold, used instead of pipeline.loop.similarity_threshold unless false.
   bool loop_threshold_from_model = true;
+  // A backbone file with "scal3r_min_confidence" sets pipeline.keyframes.min_confidence and
+  // point_confidence to it unless false (the CLI: unless --point-confidence is given).
+  bool confidence_from_model = true;
   std::filesystem::path out = "scal3r_out";
   FrameSourceOptions frames;
   int size = 0;              // 0: the backbone's (CUT3R 512, or 224; STream3R 518, a multiple of 14)
