@@ -65,6 +65,9 @@ int RunRun(int argc, char** argv) {
   app.add_option("--loop-threshold", o.pipeline.loop.similarity_threshold, "Loop similarity threshold (default: the "
                  "loop model's calibrated one when it has one)")->capture_default_str();
   app.add_option("--loop-gap", o.pipeline.loop.temporal_gap, "Minimum loop gap in frames")->capture_default_str();
+  app.add_option("--relpose-gap-power", o.pipeline.noise.gap_power, "Pose graph: a relative pose to a reference g "
+                 "frames back gets sigma = base * g^power (the reference's 0.5; larger trusts far references less)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_flag("--skip-pgo", skip_pgo, "Pure chaining of relative poses (no pose graph)");
   app.add_flag("--no-relative-pose", no_relative_pose, "CUT3R's own absolute poses (global-anchor baseline)");
   app.add_flag("--kitti", o.kitti_trajectory, "Also write trajectory.kitti");

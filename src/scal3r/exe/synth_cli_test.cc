@@ -225,10 +225,14 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   EXPECT_NEAR(run_options.at("loop_threshold").get<double>(), threshold, 1e-5);
   r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=4&size=96x64", "--weights",
                           (rp / "model.safetensors").string(), "--loop-weights", (loop / "model.safetensors").string(),
-                          "--loop-threshold", "0.5", "--out", (dir_ / "run_loop2").string(), "--threads", "2"}, dir_);
+                          "--loop-threshold", "0.5", "--relpose-gap-power", "1.5", "--out", (dir_ / "run_loop2").string(),
+                          "--threads", "2"}, dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   run_options = nlohmann::json::parse(ReadFileToString(dir_ / "run_loop2" / "run.json")).at("options");
   EXPECT_DOUBLE_EQ(run_options.at("loop_threshold").get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(run_options.at("relpose_gap_power").get<double>(), 1.5);
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(ReadFileToString(dir_ / "run_loop" / "run.json"))
+                       .at("options").at("relpose_gap_power").get<double>(), 0.5);  // the reference's
   // Shipped as float16 under the embedded names, found through SCAL3R_MODELS by run and demo.
   const auto models = dir_ / "models";
   std::filesystem::create_directories(models);

@@ -389,7 +389,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
-          {"descriptor_size", pipeline.descriptor_size},
+          {"descriptor_size", pipeline.descriptor_size}, {"relpose_gap_power", pipeline.noise.gap_power},
           {"kf_window", o.pipeline.buffer.kf_window},
           {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
           {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
