@@ -134,16 +134,9 @@ int Convert(const std::string& in, const std::string& out, const std::string& pr
     }
     if (!replaced) metadata.emplace_back(key, value);
   }
-  // What a scal3r_* key means is checked by its reader: fail before `out` is written.
-  const std::filesystem::path staged = out + ".partial";
-  WriteSafetensors(staged, entries, metadata);
-  try {
-    ReadModelMetadata(staged);
-  } catch (...) {
-    std::filesystem::remove(staged);
-    throw;
-  }
-  std::filesystem::rename(staged, out);
+  // What a scal3r_* key means is checked by its reader, before `out` is written.
+  ParseModelMetadata(metadata, out);
+  WriteSafetensors(out, entries, metadata);
   std::printf("wrote %s: %zu tensors%s%s\n", out.c_str(), entries.size(),
               checkpoint.ModelString() ? ", model string kept" : "", dtype == "float16" ? ", float16" : "");
   return kExitSuccess;

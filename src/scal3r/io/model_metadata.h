@@ -9,12 +9,16 @@
 
 #include <filesystem>
 #include <optional>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace scal3r {
 
 struct ModelMetadata {
   int input_width = 0, input_height = 0;  // 0: unset
   int loop_input = 0;                     // 0: unset
+  std::string loop_model;                 // "scal3r_loop_model": the train-loop preset ("" unset)
   std::optional<double> loop_threshold;
   std::optional<double> min_confidence;
 };
@@ -22,5 +26,8 @@ struct ModelMetadata {
 // Throws scal3r::Error naming the file and key for a value that does not parse (or is not
 // positive; a threshold outside [-1, 1]; a negative confidence), and for an unreadable file.
 ModelMetadata ReadModelMetadata(const std::filesystem::path& path);
+// The same for metadata in memory (before a file is written); `source` names it in errors.
+ModelMetadata ParseModelMetadata(const std::vector<std::pair<std::string, std::string>>& metadata,
+                                 const std::string& source);
 
 }  // namespace scal3r

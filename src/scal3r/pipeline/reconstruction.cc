@@ -166,9 +166,9 @@ struct RunBackbone {
   int input_width = 0, input_height = 0;
 };
 
-// The backbone's name (from the checkpoint's keys) and its checked input size; cheap, so that bad
-// options fail before the model is loaded.
-RunBackbone ResolveRunBackbone(const ReconstructionOptions& o) {
+// The backbone's name (from the checkpoint's keys) and its checked input size (a trained file's,
+// from its `metadata`); cheap, so that bad options fail before the model is loaded.
+RunBackbone ResolveRunBackbone(const ReconstructionOptions& o, const ModelMetadata& metadata) {
   RunBackbone b;
   b.name = ResolveBackbone(o);
   b.size = o.size > 0 ? o.size : (b.name == "stream3r" ? 518 : 512);
@@ -177,9 +177,8 @@ RunBackbone ResolveRunBackbone(const ReconstructionOptions& o) {
   } else {
     SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
     if (o.size == 0) {
-      const ModelMetadata m = ReadModelMetadata(o.weights);
-      b.input_width = m.input_width;
-      b.input_height = m.input_height;
+      b.input_width = metadata.input_width;
+      b.input_height = metadata.input_height;
     }
   }
   return b;
@@ -408,11 +407,12 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       << options.weights.string() << ": weights not found";
   // The settings a model trained here carries replace the defaults (ReconstructionOptions says when).
   ReconstructionOptions o = options;
-  if (const ModelMetadata m = ReadModelMetadata(o.weights); m.min_confidence && o.confidence_from_model) {
-    o.pipeline.keyframes.min_confidence = *m.min_confidence;
-    o.point_confidence = *m.min_confidence;
+  const ModelMetadata metadata = ReadModelMetadata(o.weights);
+  if (metadata.min_confidence && o.confidence_from_model) {
+    o.pipeline.keyframes.min_confidence = *metadata.min_confidence;
+    o.point_confidence = *metadata.min_confidence;
   }
-  RunBackbone b = ResolveRunBackbone(o);
+  RunBackbone b = ResolveRunBackbone(o, metadata);
   const Timer total;
   auto source = OpenReconstructionInput(o);
   const torch::Device device(o.device);
