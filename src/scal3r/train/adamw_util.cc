@@ -1,4 +1,6 @@
-#include "scal3r/train/adamw_checkpoint.h"
+#include "scal3r/train/adamw_util.h"
+
+#include <cmath>
 
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
@@ -11,6 +13,26 @@ namespace {
 std::string StateKey(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
 
 }  // namespace
+
+GradientClip ClipGradientNorm(const NamedTensors& tensors, double max_norm, int64_t step) {
+  std::vector<torch::Tensor> norms;
+  for (const auto& [name, p] : tensors) {
+    if (p.grad().defined()) norms.push_back(p.grad().detach().norm(2));
+  }
+  SCAL3R_THROW_CHECK(!norms.empty()) << "no gradient reached the trainable tensors";
+  const torch::Tensor total = torch::stack(norms).norm(2);
+  GradientClip clip;
+  clip.norm = total.item<double>();
+  SCAL3R_THROW_CHECK(std::isfinite(clip.norm)) << "non-finite gradient norm at step " << step;
+  if (max_norm > 0.0) {
+    const torch::Tensor coef = (max_norm / (total + 1e-6)).clamp_max(1.0);
+    clip.coef = coef.item<double>();
+    for (const auto& [name, p] : tensors) {
+      if (p.grad().defined()) p.grad().detach().mul_(coef);
+    }
+  }
+  return clip;
+}
 
 std::vector<SafetensorsEntry> AdamWCheckpointEntries(const NamedTensors& tensors, const torch::optim::AdamW& optimizer,
                                                      int64_t* adam_steps) {

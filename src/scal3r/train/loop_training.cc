@@ -12,10 +12,11 @@
 #include <Eigen/Dense>
 
 #include "scal3r/io/checkpoint.h"
+#include "scal3r/io/model_metadata.h"
 #include "scal3r/io/safetensors.h"
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
-#include "scal3r/train/adamw_checkpoint.h"
+#include "scal3r/train/adamw_util.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
@@ -47,6 +48,17 @@ std::vector<Eigen::Vector3f> SamplePoints(const std::vector<float>& depth, const
       points.push_back(d * (K_inv * Eigen::Vector3f(x + 0.5f, y + 0.5f, 1.0f)));
     }
   }
+  return points;
+}
+
+// A frame's samples in world coordinates; none when fewer than min_valid_fraction of the grid have
+// valid depth (such a frame gets no overlap).
+std::vector<Eigen::Vector3f> WorldSamples(const std::vector<float>& depth, const Eigen::Matrix3f& K,
+                                          const Eigen::Matrix4f& world_from_cam, int width, int height,
+                                          const PlaceOverlapOptions& o) {
+  std::vector<Eigen::Vector3f> points = SamplePoints(depth, K, width, height, o);
+  if (static_cast<double>(points.size()) < o.min_valid_fraction * o.grid_width * o.grid_height) return {};
+  for (Eigen::Vector3f& p : points) p = world_from_cam.topLeftCorner<3, 3>() * p + world_from_cam.topRightCorner<3, 1>();
   return points;
 }
 
@@ -138,10 +150,8 @@ bool LoopTrainingRunOptions::Check() const {
 float FrameOverlap(const std::vector<float>& depth_a, const Eigen::Matrix3f& K_a, const Eigen::Matrix4f& world_from_a,
                    const std::vector<float>& depth_b, const Eigen::Matrix3f& K_b, const Eigen::Matrix4f& world_from_b,
                    int width, int height, const PlaceOverlapOptions& o) {
-  std::vector<Eigen::Vector3f> points = SamplePoints(depth_a, K_a, width, height, o);
-  if (static_cast<double>(points.size()) < o.min_valid_fraction * o.grid_width * o.grid_height) return 0.0f;
-  for (Eigen::Vector3f& p : points) p = world_from_a.topLeftCorner<3, 3>() * p + world_from_a.topRightCorner<3, 1>();
-  return SeenFraction(points, depth_b, K_b, world_from_b, width, height, o.depth_tolerance);
+  return SeenFraction(WorldSamples(depth_a, K_a, world_from_a, width, height, o), depth_b, K_b, world_from_b, width,
+                      height, o.depth_tolerance);
 }
 
 PlaceSequence LoadPlaceSequence(const TartanAirSequence& sequence, const PlaceOverlapOptions& o) {
@@ -174,15 +184,10 @@ PlaceSequence LoadPlaceSequence(const TartanAirSequence& sequence, const PlaceOv
   out.images = torch::stack(images);
   const int F = static_cast<int>(images.size());
   std::vector<std::vector<Eigen::Vector3f>> world(F);
-  std::vector<bool> usable(F, false);
-  for (int a = 0; a < F; ++a) {
-    world[a] = SamplePoints(depths[a], Ks[a], width, height, o);
-    usable[a] = static_cast<double>(world[a].size()) >= o.min_valid_fraction * o.grid_width * o.grid_height;
-    for (Eigen::Vector3f& p : world[a]) p = poses[a].topLeftCorner<3, 3>() * p + poses[a].topRightCorner<3, 1>();
-  }
+  for (int a = 0; a < F; ++a) world[a] = WorldSamples(depths[a], Ks[a], poses[a], width, height, o);
   out.overlap = Eigen::MatrixXf::Zero(F, F);
   for (int a = 0; a < F; ++a) {
-    if (!usable[a]) continue;
+    if (world[a].empty()) continue;
     for (int b = 0; b < F; ++b) {
       out.overlap(a, b) = a == b ? 1.0f : SeenFraction(world[a], depths[b], Ks[b], poses[b], width, height, o.depth_tolerance);
     }
@@ -244,9 +249,8 @@ nn::LoopDescriptorModel MakeLoopModel(const LoopModelSpec& spec, uint64_t seed) 
   for (auto& item : model->named_parameters()) {
     const std::string& name = item.key();
     torch::Tensor& p = item.value();
-    if (name.rfind("backbone.", 0) != 0) continue;  // SALAD keeps PyTorch's defaults
-    const bool linear_weight = p.dim() == 2 && name.size() > 7 && name.compare(name.size() - 7, 7, ".weight") == 0 &&
-                               name.find("norm") == std::string::npos;
+    if (!StartsWith(name, "backbone.")) continue;  // SALAD keeps PyTorch's defaults
+    const bool linear_weight = p.dim() == 2 && EndsWith(name, ".weight") && name.find("norm") == std::string::npos;
     if (linear_weight || name.find("pos_embed") != std::string::npos) {
       p.normal_(0.0, 0.02);
     } else if (name.find("cls_token") != std::string::npos) {
@@ -431,9 +435,11 @@ struct RecallCounter {
   }
 };
 
-// Adds sequence `s`'s queries to `counter` for descriptor matrix D.
-void CountRecall(const PlaceSequence& s, const torch::Tensor& D, const PlaceRecallOptions& o, RecallCounter* counter) {
-  const torch::Tensor S = torch::matmul(D, D.t()).contiguous();
+// Cosine similarities of unit descriptor rows [F, E] -> [F, F].
+torch::Tensor Similarities(const torch::Tensor& D) { return torch::matmul(D, D.t()).contiguous(); }
+
+// Adds sequence `s`'s queries to `counter` for the similarity matrix S of its frames.
+void CountRecall(const PlaceSequence& s, const torch::Tensor& S, const PlaceRecallOptions& o, RecallCounter* counter) {
   const auto A = S.accessor<float, 2>();
   const int F = static_cast<int>(s.frames.size());
   for (int q = 0; q < F; ++q) {
@@ -468,10 +474,10 @@ PlaceRecallResult EvaluatePlaceRecall(nn::LoopDescriptorModel& model, int64_t in
   std::vector<std::pair<float, bool>> pairs;  // (similarity, true place) of every database pair
   for (const PlaceSequence& s : sequences) {
     const SequenceDescriptors d = Describe(model, input_size, s);
-    CountRecall(s, d.salad, o, &salad);
-    CountRecall(s, d.mean_tokens, o, &mean);
-    CountRecall(s, d.thumbnail, o, &thumb);
-    const torch::Tensor S = torch::matmul(d.salad, d.salad.t()).contiguous();
+    const torch::Tensor S = Similarities(d.salad);
+    CountRecall(s, S, o, &salad);
+    CountRecall(s, Similarities(d.mean_tokens), o, &mean);
+    CountRecall(s, Similarities(d.thumbnail), o, &thumb);
     const auto A = S.accessor<float, 2>();
     const int F = static_cast<int>(s.frames.size());
     for (int q = 0; q < F; ++q) {
@@ -556,11 +562,9 @@ LoopTrainingSummary RunLoopTraining(const LoopTrainingRunOptions& o,
   nn::LoopDescriptorModel model(nullptr);
   if (!o.init.empty() && !o.resume) {
     model = nn::LoadLoopDescriptorModel(o.init);
-    const Checkpoint c = LoadCheckpoint(o.init);
-    for (const auto& [k, v] : c.metadata) {
-      if (k == "scal3r_loop_input") input_size = std::stoll(v);
-      if (k == "scal3r_loop_model") preset = v;
-    }
+    const ModelMetadata m = ReadModelMetadata(o.init);
+    input_size = m.loop_input;
+    if (!m.loop_model.empty()) preset = m.loop_model;
     SCAL3R_THROW_CHECK(input_size > 0) << o.init.string() << ": no scal3r_loop_input metadata (not a model of this trainer)";
   } else {
     const LoopModelSpec spec = LoopPreset(preset);
@@ -590,8 +594,7 @@ LoopTrainingSummary RunLoopTraining(const LoopTrainingRunOptions& o,
     const std::string& name = item.key();
     const torch::Tensor& p = item.value();
     named.emplace_back(name, p);
-    const bool is_bias = name.size() >= 5 && name.compare(name.size() - 5, 5, ".bias") == 0;
-    (p.dim() > 1 && !is_bias && name.find("pos_embed") == std::string::npos && name.find("token") == std::string::npos
+    (p.dim() > 1 && !EndsWith(name, ".bias") && name.find("pos_embed") == std::string::npos && name.find("token") == std::string::npos
          ? decay : no_decay).push_back(p);
   }
   std::vector<torch::optim::OptimizerParamGroup> groups;
@@ -643,16 +646,7 @@ LoopTrainingSummary RunLoopTraining(const LoopTrainingRunOptions& o,
     SCAL3R_THROW_CHECK(std::isfinite(loss.item<double>())) << "non-finite loop-training loss at step " << step;
     optimizer.zero_grad();
     loss.backward();
-    std::vector<torch::Tensor> norms;
-    for (auto& [name, p] : named) {
-      if (p.grad().defined()) norms.push_back(p.grad().norm(2));
-    }
-    const double grad_norm = norms.empty() ? 0.0 : torch::stack(norms).norm(2).item<double>();
-    if (o.clip_grad > 0.0 && grad_norm > o.clip_grad) {
-      for (auto& [name, p] : named) {
-        if (p.grad().defined()) p.grad().mul_(o.clip_grad / (grad_norm + 1e-6));
-      }
-    }
+    const double grad_norm = ClipGradientNorm(named, o.clip_grad, step).norm;
     optimizer.step();
     ++step;
     ++summary.steps_this_run;

@@ -1,13 +1,12 @@
 #include "scal3r/train/trainer.h"
 
-#include "scal3r/train/adamw_checkpoint.h"
-
 #include <cmath>
 
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
+#include "scal3r/train/adamw_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
 
@@ -135,22 +134,9 @@ void Trainer::ApplyGradients(const torch::Tensor& loss, StepStats* stats) {
   SCAL3R_THROW_CHECK(std::isfinite(loss.item<double>())) << "non-finite training loss at step " << step_;
   optimizer_->zero_grad();
   loss.backward();
-  // clip_grad_norm_: the 2-norm of the per-tensor 2-norms, factor min(1, max / (norm + 1e-6)).
-  std::vector<torch::Tensor> norms;
-  for (const auto& [name, p] : trainable_) {
-    if (p.grad().defined()) norms.push_back(p.grad().detach().norm(2));
-  }
-  SCAL3R_THROW_CHECK(!norms.empty()) << "no gradient reached the trainable tensors";
-  const torch::Tensor total = torch::stack(norms).norm(2);
-  stats->grad_norm = total.item<double>();
-  SCAL3R_THROW_CHECK(std::isfinite(stats->grad_norm)) << "non-finite gradient norm at step " << step_;
-  if (options_.clip_grad_norm > 0.0) {
-    const torch::Tensor coef = (options_.clip_grad_norm / (total + 1e-6)).clamp_max(1.0);
-    stats->clip_coef = coef.item<double>();
-    for (const auto& [name, p] : trainable_) {
-      if (p.grad().defined()) p.grad().detach().mul_(coef);
-    }
-  }
+  const GradientClip clip = ClipGradientNorm(trainable_, options_.clip_grad_norm, step_);
+  stats->grad_norm = clip.norm;
+  stats->clip_coef = clip.coef;
   optimizer_->step();
   optimizer_->zero_grad();
   ++step_;
