@@ -5,6 +5,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.9 REQUIRED)
+find_package(yaml-cpp REQUIRED)  # calibration files (io/camera_intrinsics.h)
 find_package(Threads REQUIRED)
 # libtorch: Debian's libtorch-dev (CPU) by default; -DTorch_DIR=... selects another build (CUDA).
 find_package(Torch REQUIRED)

@@ -24,6 +24,8 @@ packages=(
   libfaiss-dev libopencv-dev
   # offscreen rendering of synthetic worlds (scal3r synth): EGL surfaceless on Mesa's llvmpipe
   libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libgl-dev libzip-dev libtinyobjloader-dev
+  # the exports' real-tool checks (export/, exe/export_cli_test: colmap model_analyzer / model_converter)
+  colmap
   # photographic textures and CC0 furniture meshes for synthetic worlds, read at run time
   # (optional at run time; see docs/synth.md)
   mate-backgrounds sweethome3d-furniture

@@ -1,10 +1,11 @@
-# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, render} -> nn -> pipeline/train -> exe.
+# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, export, render} -> nn -> pipeline/train -> exe.
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
 add_subdirectory(backend)
 add_subdirectory(mapping)
 add_subdirectory(eval)
+add_subdirectory(export)
 add_subdirectory(render)
 add_subdirectory(nn)
 add_subdirectory(pipeline)

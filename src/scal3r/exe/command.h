@@ -26,6 +26,7 @@ int RunTrainLoop(int argc, char** argv);
 int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
+int RunExport(int argc, char** argv);
 int RunSynth(int argc, char** argv);
 int RunDemo(int argc, char** argv);
 

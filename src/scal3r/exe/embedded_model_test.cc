@@ -9,6 +9,8 @@
 #include <cmath>
 #include <fstream>
 
+#include <sstream>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -110,6 +112,14 @@ DepthScore RenderAndRun(const std::filesystem::path& dir, const std::string& wor
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("embedded demonstration model"), std::string::npos) << r.err;
   *run_options = nlohmann::json::parse(ReadFileToString(run / "run.json")).at("options");
+  // The focal estimated from the self point maps (cameras.json) against the renderer's
+  // (intrinsics.txt: fx fy cx cy w h): 87.6 / 88.4 vs 83.4 on 2001 / 2002.
+  std::istringstream truth(ReadFileToString(data / "intrinsics.txt"));
+  double fx = 0;
+  truth >> fx;
+  const nlohmann::json cameras = nlohmann::json::parse(ReadFileToString(run / "cameras.json"));
+  EXPECT_EQ(cameras.at("frames").size(), static_cast<size_t>(frames));
+  EXPECT_NEAR(cameras.at("sequence").at("original").at("fx").get<double>() / fx, 1.0, 0.1) << world;
   return ScoreDepth(data, run, frames);
 }
 

@@ -75,8 +75,16 @@ int RunRun(int argc, char** argv) {
   app.add_option("--point-confidence", o.point_confidence, "Fused cloud: confidence threshold")->capture_default_str();
   app.add_option("--point-subsample", o.point_subsample, "Fused cloud: pixel step")->check(CLI::PositiveNumber)
       ->capture_default_str();
+  app.add_option("--calib", o.calib, "Known intrinsics (YAML: width, height, calibration: [fx, fy, cx, cy(, k1, k2, "
+                 "p1, p2)]) for cameras.json and the exports instead of the estimate");
+  std::vector<std::string> exports;
+  app.add_option("--export", exports, "Also export the run: colmap, nerfstudio (comma-separated; into OUT/<format>/)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"colmap", "nerfstudio"}));
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
+    o.exports.clear();
+    for (const std::string& e : exports) o.exports.push_back(ExportFormatFromString(e));
     const bool embedded = o.weights.empty();
     if (embedded) {
       o.weights = FindModelFile(kEmbeddedModelFile);
@@ -114,7 +122,7 @@ int RunRun(int argc, char** argv) {
     const ReconstructionSummary s =
         RunReconstruction(o, [&](int64_t done, int64_t total) { progress.Update(done, total); });
     std::printf("scal3r run: %lld frames (%lld views), %lld keyframes, %lld loops, %lld points, %.1f s (%.2f fps)\n"
-                "  outputs in %s: trajectory.tum, keyframes.txt, points.ply, run.json\n",
+                "  outputs in %s: trajectory.tum, keyframes.txt, points.ply, cameras.json, run.json\n",
                 static_cast<long long>(s.frames), static_cast<long long>(s.views), static_cast<long long>(s.keyframes),
                 static_cast<long long>(s.loops), static_cast<long long>(s.points), s.seconds,
                 static_cast<double>(s.frames) / s.seconds, o.out.string().c_str());

@@ -10,22 +10,14 @@
 #include <opencv2/videoio.hpp>
 
 #include "scal3r/exe/cli_test_utils.h"
+#include "scal3r/exe/test_frames.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
 namespace {
 
-cv::Mat Frame(int i, int w = 96, int h = 64) {
-  cv::Mat m(h, w, CV_8UC3);
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      m.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>((x * 3 + i * 5) % 256), static_cast<uint8_t>((y * 4 + i * 3) % 256),
-                                        static_cast<uint8_t>(128 + 100 * std::sin((x + y + i * 4) / 9.0)));
-    }
-  }
-  return m;
-}
+cv::Mat Frame(int i, int w = 96, int h = 64) { return testing::TestFrame(i, w, h); }
 
 class RunCliTest : public ::testing::Test {
  protected:
@@ -34,16 +26,7 @@ class RunCliTest : public ::testing::Test {
     weights_ = testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny") / "model.pth";
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
-  std::filesystem::path Frames(const std::string& name, int n) {
-    const auto folder = dir_ / name;
-    std::filesystem::create_directories(folder);
-    for (int i = 0; i < n; ++i) {
-      char file[32];
-      std::snprintf(file, sizeof(file), "%04d.png", i);
-      cv::imwrite((folder / file).string(), Frame(i));
-    }
-    return folder;
-  }
+  std::filesystem::path Frames(const std::string& name, int n) { return testing::WriteTestFrames(dir_ / name, n); }
   std::filesystem::path dir_, weights_;
 };
 

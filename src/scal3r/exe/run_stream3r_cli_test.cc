@@ -10,22 +10,14 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "scal3r/exe/cli_test_utils.h"
+#include "scal3r/exe/test_frames.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
 namespace {
 
-cv::Mat Frame(int i, int w = 96, int h = 64) {
-  cv::Mat m(h, w, CV_8UC3);
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      m.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>((x * 3 + i * 5) % 256), static_cast<uint8_t>((y * 4 + i * 3) % 256),
-                                        static_cast<uint8_t>(128 + 100 * std::sin((x + y + i * 4) / 9.0)));
-    }
-  }
-  return m;
-}
+cv::Mat Frame(int i, int w = 96, int h = 64) { return testing::TestFrame(i, w, h); }
 
 class RunStream3rCliTest : public ::testing::Test {
  protected:
@@ -33,13 +25,7 @@ class RunStream3rCliTest : public ::testing::Test {
     dir_ = testing::MakeTempDir("run_stream3r_cli");
     weights_ = testing::DataDir("SCAL3R_STREAM3R_FIXTURE", "fixtures/stream3r_tiny") / "model.pth";
     SCAL3R_SKIP_IF_MISSING(weights_);
-    frames_ = dir_ / "frames";
-    std::filesystem::create_directories(frames_);
-    for (int i = 0; i < 7; ++i) {
-      char file[32];
-      std::snprintf(file, sizeof(file), "%04d.png", i);
-      cv::imwrite((frames_ / file).string(), Frame(i));
-    }
+    frames_ = testing::WriteTestFrames(dir_ / "frames", 7);
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::vector<std::string> Args(const std::string& out) const {
@@ -74,6 +60,17 @@ TEST_F(RunStream3rCliTest, DetectsBackboneAndRunsWithResets) {
   EXPECT_EQ(lines, 7);
   EXPECT_TRUE(std::filesystem::exists(dir_ / "out" / "maps" / "0000_depth.npy"));
   EXPECT_GT(std::filesystem::file_size(dir_ / "out" / "points.ply"), 200u);
+  // cameras.json: STream3R's predicted intrinsics (principal point at (W / 2, H / 2) of the
+  // 126 x 84 input by its pose encoding), one entry per frame.
+  const nlohmann::json cameras = nlohmann::json::parse(ReadFileToString(dir_ / "out" / "cameras.json"));
+  EXPECT_EQ(cameras["source"], "stream3r");
+  ASSERT_EQ(cameras["frames"].size(), 7u);
+  for (const auto& f : cameras["frames"]) {
+    EXPECT_NEAR(f["network"]["cx"].get<double>(), 63.0, 1e-4) << f.dump();
+    EXPECT_NEAR(f["network"]["cy"].get<double>(), 42.0, 1e-4) << f.dump();
+    const double fx = f["network"]["fx"];
+    EXPECT_TRUE(std::isfinite(fx) && fx > 0) << f.dump();
+  }
 }
 
 TEST_F(RunStream3rCliTest, PresetsSetTheReferenceSettings) {

@@ -22,6 +22,7 @@ const std::vector<Command>& Commands() {
       {"eval", &scal3r::RunEval, "APE/RPE of a trajectory against a reference, as evo computes them"},
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
+      {"export", &scal3r::RunExport, "Export a run for COLMAP (sparse model) or nerfstudio (transforms.json)"},
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
       {"synth", &scal3r::RunSynth, "Render a synthetic sequence with exact ground truth (offscreen)"},
       {"train", &scal3r::RunTrain, "Train a backbone or the relative-pose tokens on TartanAir / synthetic folders"},

@@ -2,11 +2,13 @@ scal3r_add_library(NAME io
   SRCS trajectory.cc trajectory_io.cc association.cc
        mapped_file.cc tensor_view.cc zip_archive.cc pickle.cc checkpoint.cc safetensors.cc
        g2o_io.cc image_preprocess.cc ply_writer.cc frame_source.cc npy.cc tartanair.cc model_metadata.cc
+       camera_intrinsics.cc colmap_model.cc run_cameras.cc
   PUBLIC_DEPS scal3r::geometry nlohmann_json::nlohmann_json
-  PRIVATE_DEPS opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio)
+  PRIVATE_DEPS yaml-cpp opencv_core opencv_imgcodecs opencv_imgproc opencv_videoio)
 target_include_directories(scal3r_io PRIVATE ${OpenCV_INCLUDE_DIRS})
 
-foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test npy_test model_metadata_test)
+foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test npy_test model_metadata_test
+    camera_intrinsics_test colmap_model_test)
   scal3r_add_test(MODULE io NAME ${name} SRCS ${name}.cc DEPS scal3r::io)
 endforeach()
 # Against ../shared/fixtures/checkpoints (or $SCAL3R_CHECKPOINT_FIXTURE).

@@ -1,8 +1,10 @@
 #include "scal3r/io/ply_writer.h"
 
+#include <cstring>
 #include <string>
 
 #include "scal3r/util/file_util.h"
+#include "scal3r/util/logging.h"
 
 namespace scal3r {
 
@@ -19,6 +21,48 @@ void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>
       out.write(reinterpret_cast<const char*>(rgb), 3);
     }
   });
+}
+
+std::vector<ColoredPoint> ReadPly(const std::filesystem::path& path) {
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(path)) << path.string() << ": point cloud not found";
+  const std::string data = ReadFileToString(path);
+  const size_t end = data.find("end_header\n");
+  SCAL3R_THROW_CHECK(data.rfind("ply\n", 0) == 0 && end != std::string::npos) << path.string() << ": not a PLY file";
+  const size_t body = end + std::string("end_header\n").size();
+  std::vector<std::string> lines;
+  for (size_t pos = 0; pos < end;) {
+    const size_t nl = data.find('\n', pos);
+    lines.push_back(data.substr(pos, nl - pos));
+    pos = nl + 1;
+  }
+  int64_t count = -1;
+  std::vector<std::string> properties;
+  for (const std::string& line : lines) {
+    if (line.rfind("element vertex ", 0) == 0) {
+      count = std::stoll(line.substr(15));
+    } else if (line.rfind("element ", 0) == 0) {
+      SCAL3R_THROW_CHECK(false) << path.string() << ": unexpected '" << line << "' (only vertices are read)";
+    } else if (line.rfind("property ", 0) == 0) {
+      properties.push_back(line.substr(9));
+    } else if (line.rfind("format ", 0) == 0) {
+      SCAL3R_THROW_CHECK(line == "format binary_little_endian 1.0")
+          << path.string() << ": '" << line << "' (only binary_little_endian is read)";
+    }
+  }
+  const std::vector<std::string> expected = {"float x", "float y", "float z", "uchar red", "uchar green", "uchar blue"};
+  SCAL3R_THROW_CHECK(count >= 0 && properties == expected)
+      << path.string() << ": expected vertices with float x, y, z and uchar red, green, blue";
+  SCAL3R_THROW_CHECK(data.size() - body == static_cast<size_t>(count) * 15)
+      << path.string() << ": " << data.size() - body << " bytes of vertex data for " << count << " vertices";
+  std::vector<ColoredPoint> points(static_cast<size_t>(count));
+  for (size_t i = 0; i < points.size(); ++i) {
+    const char* p = data.data() + body + 15 * i;
+    std::memcpy(points[i].position.data(), p, 12);
+    points[i].r = static_cast<uint8_t>(p[12]);
+    points[i].g = static_cast<uint8_t>(p[13]);
+    points[i].b = static_cast<uint8_t>(p[14]);
+  }
+  return points;
 }
 
 }  // namespace scal3r

@@ -60,6 +60,7 @@ BackboneFrame Stream3rBackbone::Step(const torch::Tensor& image, const std::vect
   SCAL3R_THROW_CHECK(last_.depth.defined() && last_.world_points.defined())
       << "the STream3R checkpoint needs both the point and the depth head";
   f.points_cam = UnprojectDepth(last_.depth, last_.intrinsic);
+  f.intrinsic = last_.intrinsic;
   f.conf_cam = last_.depth_conf;
   f.keyframe_points = last_.world_points;
   f.keyframe_conf = last_.world_points_conf;

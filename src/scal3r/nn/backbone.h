@@ -28,6 +28,9 @@ struct BackboneFrame {
   // current pose all the same).
   torch::Tensor keyframe_points, keyframe_conf;
   torch::Tensor world_from_cam;  // [B, 4, 4] float64, the backbone's own pose (segment world); may be undefined
+  // [B, 3, 3] the intrinsics the backbone predicts at its input (STream3R; OpenCV pixels);
+  // undefined for intrinsics-free backbones (CUT3R: estimated from points_cam downstream).
+  torch::Tensor intrinsic;
 };
 
 class Backbone {

@@ -9,9 +9,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/io/camera_intrinsics.h"
 #include "scal3r/io/model_metadata.h"
 #include "scal3r/io/npy.h"
 #include "scal3r/io/ply_writer.h"
+#include "scal3r/io/run_cameras.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/stream3r_loader.h"
@@ -267,8 +269,15 @@ class FramePreprocessor {
 // replaces everything atomically by the final versions and writes run.json.
 class RunOutputWriter {
  public:
-  explicit RunOutputWriter(const ReconstructionOptions& o) : o_(o) {
+  RunOutputWriter(const ReconstructionOptions& o, const std::string& intrinsics_source) : o_(o) {
     std::filesystem::create_directories(o.out);
+    cameras_.source = intrinsics_source;
+    if (!o.calib.empty()) {
+      cameras_.calibration = ReadCameraCalibration(o.calib);
+      cameras_.source = "calibration";
+    }
+    save_frames_ = !o.exports.empty() && !std::filesystem::is_directory(o.input);
+    if (save_frames_) std::filesystem::create_directories(o.out / "frames");
     partial_trajectory_.open(o.out / "trajectory.tum", std::ios::trunc);
     partial_keyframes_.open(o.out / "keyframes.txt", std::ios::trunc);
     SCAL3R_THROW_CHECK(partial_trajectory_.good() && partial_keyframes_.good())
@@ -310,11 +319,17 @@ class RunOutputWriter {
       WriteNpy(o_.out / "maps" / (stem + "_conf.npy"), hw,
                std::vector<float>(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel()));
     }
-    if (!overlap) partial_trajectory_ << FormatTumLine(in.stamp, r.world_from_cam.ToMatrix()) << std::flush;
+    if (!overlap) {
+      AddCamera(r, frame, in);
+      partial_trajectory_ << FormatTumLine(in.stamp, r.world_from_cam.ToMatrix()) << std::flush;
+    }
     timings_.push_back({{"view", r.view}, {"frame", frame.index}, {"forward_s", r.forward_s},
                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
                         {"keyframe", r.keyframe.is_keyframe}});
   }
+
+  // The frames folder exports read: the input folder, or out/frames/ where the frames were saved.
+  std::filesystem::path frames_folder() const { return save_frames_ ? o_.out / "frames" : o_.input; }
 
   // `poses` has one pose per view; `frame_hw` the preprocessed size. The run's time (`total`) is
   // read once the point cloud is written.
@@ -347,6 +362,13 @@ class RunOutputWriter {
       }
     }
     WritePly(o_.out / "points.ply", cloud);
+    for (size_t i = 0, v = 0; v < poses.size(); ++v) {
+      if (is_overlap_[v]) continue;
+      cameras_.frames[i].timestamp = stamps_from_names ? stamp_of_view_[v] : static_cast<double>(frame_of_view_[v]);
+      cameras_.frames[i++].keyframe = keyframes.count(static_cast<frame_t>(v)) > 0;
+    }
+    ComputeMedianIntrinsics(&cameras_);
+    WriteRunCameras(o_.out / "cameras.json", cameras_);
     summary->points = static_cast<int64_t>(cloud.size());
     summary->keyframes = static_cast<int64_t>(keyframes.size());
     summary->seconds = total.ElapsedSeconds();
@@ -362,7 +384,46 @@ class RunOutputWriter {
   }
 
  private:
+  // The frame's intrinsics: predicted (STream3R) or estimated from its self point map, at the
+  // network input and mapped back to the original frame.
+  void AddCamera(const ViewResult& r, const SourceFrame& frame, const FramePreprocessor::Input& in) {
+    const int width = in.pre.image.width, height = in.pre.image.height;
+    if (cameras_.calibration && cameras_.frames.empty()) {
+      SCAL3R_THROW_CHECK(cameras_.calibration->width == frame.image.width &&
+                         cameras_.calibration->height == frame.image.height)
+          << o_.calib.string() << ": calibration for " << cameras_.calibration->width << "x"
+          << cameras_.calibration->height << ", but " << frame.name << " is " << frame.image.width << "x"
+          << frame.image.height;
+    }
+    RunFrameCamera c;
+    c.index = frame.index;
+    c.name = frame.name;
+    c.width = frame.image.width;
+    c.height = frame.image.height;
+    if (r.frame.intrinsic.defined()) {
+      const torch::Tensor K = r.frame.intrinsic[0].to(torch::kFloat64).cpu().contiguous();
+      const double* k = K.data_ptr<double>();
+      c.network = {k[0], k[4], k[2], k[5]};
+    } else {
+      const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
+      bool fallback = false;
+      c.network = EstimateIntrinsicsFromPoints(pts.data_ptr<float>(), width, height, &fallback);
+      if (fallback && degenerate_focals_++ == 0) {
+        spdlog::warn("{}: the point map gives no focal estimate; using a 60-degree field of view (untrained model?)",
+                     frame.name);
+      }
+    }
+    c.original = NetworkToOriginalIntrinsics(c.network, in.pre, frame.image.width, frame.image.height);
+    cameras_.network_width = width;
+    cameras_.network_height = height;
+    cameras_.frames.push_back(c);
+    if (save_frames_) WriteImageRgb(o_.out / "frames" / frame.name, frame.image);
+  }
+
   const ReconstructionOptions& o_;
+  RunCameras cameras_;
+  int64_t degenerate_focals_ = 0;
+  bool save_frames_ = false;
   std::ofstream partial_trajectory_, partial_keyframes_;
   std::vector<bool> is_overlap_;        // per view
   std::vector<int64_t> frame_of_view_;  // source index per view
@@ -377,6 +438,8 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
   const char* gate = o.pipeline.gate == OnlinePipelineOptions::Gate::kOn    ? "on"
                      : o.pipeline.gate == OnlinePipelineOptions::Gate::kOff ? "off"
                                                                             : "auto";
+  std::vector<std::string> exports;
+  for (const ExportFormat f : o.exports) exports.push_back(ToString(f));
   return {{"input", o.input.string()}, {"weights", o.weights.string()},
           {"loop_weights", o.loop_weights.string()}, {"out", o.out.string()},
           {"backbone", b.name}, {"size", b.size},
@@ -395,7 +458,8 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"num_init_frames", o.pipeline.keyframes.num_init_frames},
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
           {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
-          {"device", o.device}, {"save_maps", o.save_maps}, {"model_string", b.model_string}};
+          {"device", o.device}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
+          {"model_string", b.model_string}};
 }
 
 }  // namespace
@@ -444,7 +508,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   if (o.reset_interval > 0) expected_views += expected_frames / o.reset_interval;
   OnlinePipeline pipeline(b.backbone, pipeline_options, expected_views, loop_model);
   FramePreprocessor preprocessor(b.name == "stream3r", b.size, o.crop, device, b.input_width, b.input_height);
-  RunOutputWriter writer(o);
+  RunOutputWriter writer(o, b.name == "stream3r" ? "stream3r" : "weiszfeld");
 
   ReconstructionSummary summary;
   std::vector<Rigid3d> absolute;  // the backbone's own poses per view
@@ -470,6 +534,16 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
                 OptionsReport(o, b, relative_pose, pipeline_options),
                 {preprocessor.height(), preprocessor.width()}, total, &summary);
+  for (const ExportFormat format : o.exports) {
+    ExportOptions e;
+    e.run_dir = o.out;
+    e.images = writer.frames_folder();
+    e.out = o.out / ToString(format);
+    e.format = format;
+    e.overwrite = true;  // the run owns its folder
+    const ExportSummary s = ExportRun(e);
+    spdlog::info("{}: {} images, {} points", e.out.string(), s.images, s.points);
+  }
   return summary;
 }
 

@@ -1,6 +1,7 @@
 // Timestamps: the file stems when every one is a number (TUM-style names), else frame indices.
 // `scal3r run`: frames from a folder or video -> the reference's preprocessing -> the online
-// pipeline -> trajectory, keyframes, point cloud and a run report in an output folder. Files are
+// pipeline -> trajectory, keyframes, point cloud, per-frame intrinsics (cameras.json) and a run
+// report in an output folder, optionally exported for COLMAP / nerfstudio. Files are
 // written as the run goes (trajectory.tum and keyframes.txt grow per view), so a crash leaves
 // valid partial results; at the end they are replaced atomically by the final versions.
 #pragma once
@@ -9,6 +10,7 @@
 #include <functional>
 #include <string>
 
+#include "scal3r/export/run_export.h"
 #include "scal3r/io/frame_source.h"
 #include "scal3r/pipeline/online_pipeline.h"
 
@@ -42,6 +44,12 @@ struct ReconstructionOptions {
   double point_confidence = 1.2;  // fused cloud: self points with confidence above this
   int point_subsample = 2;        // ... every n-th pixel per axis of each keyframe
   bool save_maps = false;         // maps/<frame>_depth.npy and _conf.npy (H x W float32) per frame
+  // Known intrinsics (io/camera_intrinsics.h YAML) recorded in cameras.json and used by every
+  // export instead of the estimate; its width and height must be the frames'.
+  std::filesystem::path calib;
+  // Exports written into out/<format>/ at the end (export/run_export.h). The frames come from the
+  // input folder; a video or synth: input has its frames saved to out/frames/ for them.
+  std::vector<ExportFormat> exports;
 
   bool Check() const;
 };

@@ -5,6 +5,7 @@
 // ../shared, so in CI these tests always run.
 #pragma once
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -41,6 +42,27 @@ inline std::filesystem::path MakeTempDir(const std::string& name) {
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
+}
+
+// Runs `command` in a shell; returns its stdout and stderr, the exit status in *status (as
+// pclose gives it: 0 for success).
+inline std::string RunShellCommand(const std::string& command, int* status) {
+  std::string output;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  char buffer[4096];
+  while (pipe != nullptr && fgets(buffer, sizeof(buffer), pipe) != nullptr) output += buffer;
+  *status = pipe == nullptr ? -1 : pclose(pipe);
+  return output;
+}
+
+// Debian's colmap, run headless (the export tests check our models with it); false when absent.
+inline bool HaveColmap() {
+  int status = 0;
+  RunShellCommand("colmap help", &status);
+  return status == 0;
+}
+inline std::string RunColmap(const std::string& args, int* status) {
+  return RunShellCommand("QT_QPA_PLATFORM=offscreen colmap " + args, status);
 }
 
 }  // namespace testing
