@@ -26,6 +26,8 @@ packages=(
   libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev libgl-dev libzip-dev libtinyobjloader-dev
   # the exports' real-tool checks (export/, exe/export_cli_test: colmap model_analyzer / model_converter)
   colmap
+  # the run report: three.js embedded at build time (report/), and the headless browser its test opens
+  libjs-three chromium
   # photographic textures and CC0 furniture meshes for synthetic worlds, read at run time
   # (optional at run time; see docs/synth.md)
   mate-backgrounds sweethome3d-furniture

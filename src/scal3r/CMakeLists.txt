@@ -1,4 +1,4 @@
-# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, export, render} -> nn -> pipeline/train -> exe.
+# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, export, report, render} -> nn -> pipeline/train -> exe.
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
@@ -6,6 +6,7 @@ add_subdirectory(backend)
 add_subdirectory(mapping)
 add_subdirectory(eval)
 add_subdirectory(export)
+add_subdirectory(report)
 add_subdirectory(render)
 add_subdirectory(nn)
 add_subdirectory(pipeline)

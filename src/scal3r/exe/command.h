@@ -27,6 +27,7 @@ int RunPgo(int argc, char** argv);
 int RunRun(int argc, char** argv);
 int RunExportFrames(int argc, char** argv);
 int RunExport(int argc, char** argv);
+int RunReport(int argc, char** argv);
 int RunSynth(int argc, char** argv);
 int RunDemo(int argc, char** argv);
 

@@ -132,6 +132,7 @@ int RunDemo(int argc, char** argv) {
       o.relative_pose = v.relative_pose;
       o.pipeline.enable_pgo = v.pgo;
       if (v.loops) o.loop_weights = loop_weights;
+      o.report = true;  // out/<variant>/report.html against the rendered ground truth
       ProgressLine progress("scal3r demo " + v.name);
       const ReconstructionSummary s =
           RunReconstruction(o, [&](int64_t done, int64_t total) { progress.Update(done, total); });
@@ -194,7 +195,8 @@ int RunDemo(int argc, char** argv) {
     std::printf("\n%s\n", table.c_str());
     WriteFileAtomically(out / "demo.json", json.dump(2) + "\n");
     WriteFileAtomically(out / "demo.md", "# scal3r demo: " + input + "\n\n" + table);
-    std::printf("outputs in %s: demo.json, demo.md, one run folder per variant\n", out.string().c_str());
+    std::printf("outputs in %s: demo.json, demo.md, one run folder per variant (with report.html)\n",
+                out.string().c_str());
     return kExitSuccess;
   });
 }

@@ -1,4 +1,5 @@
-// `scal3r run --export` / `--calib` and `scal3r export` end to end on the tiny fixture model
+// `scal3r run --export` / `--calib` / `--report`, `scal3r export` and `scal3r report` end to end on
+// the tiny fixture model
 // ($SCAL3R_CUT3R_FIXTURE, default ../shared/fixtures/cut3r_tiny), checked with Debian's colmap.
 #include <cmath>
 #include <fstream>
@@ -178,6 +179,36 @@ TEST_F(ExportCliTest, BadInputIsNamedWithExitCode2AndNothingIsLost) {
   EXPECT_NE(r.err.find("--voxel"), std::string::npos) << r.err;
   r = testing::RunScal3r({"export", "ply", out.string()}, dir_);
   EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
+TEST_F(ExportCliTest, ReportOfARunWithItsGroundTruthAndNamedErrors) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  // A synth: input writes its ground truth into the run folder; --report scores against it.
+  const auto out = dir_ / "synth_out";
+  testing::CliResult r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=9&frames=6&size=96x64", "--weights",
+                                             weights_.string(), "--out", out.string(), "--report"},
+                                            dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string page = ReadFileToString(out / "report.html");
+  EXPECT_NE(page.find("ATE RMSE (Sim(3), m)"), std::string::npos);
+  EXPECT_NE(page.find("6 poses"), std::string::npos);
+  EXPECT_TRUE(nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"]["report"].get<bool>());
+  // scal3r report on its own, to another file, with the ground truth given.
+  r = testing::RunScal3r({"report", out.string(), "--gt", (out / "groundtruth.tum").string(), "--out",
+                          (dir_ / "page.html").string(), "--max-points", "10"},
+                         dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("of "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("ATE"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::is_regular_file(dir_ / "page.html"));
+  // Bad input: exit 2 with the file named, nothing written.
+  r = testing::RunScal3r({"report", dir_.string(), "--out", (dir_ / "none.html").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("run.json: not found"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "none.html"));
+  r = testing::RunScal3r({"report", out.string(), "--gt", (dir_ / "missing.tum").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("missing.tum"), std::string::npos) << r.err;
 }
 
 }  // namespace

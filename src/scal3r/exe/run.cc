@@ -81,6 +81,8 @@ int RunRun(int argc, char** argv) {
   app.add_option("--export", exports, "Also export the run: colmap, nerfstudio (comma-separated; into OUT/<format>/)")
       ->delimiter(',')
       ->check(CLI::IsMember({"colmap", "nerfstudio"}));
+  app.add_flag("--report", o.report, "Also write OUT/report.html (plots and a 3-D viewer; scored against the ground "
+               "truth of a synth: input)");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     o.exports.clear();

@@ -23,6 +23,7 @@ const std::vector<Command>& Commands() {
       {"checkpoint", &scal3r::RunCheckpoint, "Inspect or convert .pth / .ckpt / .safetensors files"},
       {"pgo", &scal3r::RunPgo, "Optimise a g2o pose graph (cost in the Ceres convention)"},
       {"export", &scal3r::RunExport, "Export a run for COLMAP (sparse model) or nerfstudio (transforms.json)"},
+      {"report", &scal3r::RunReport, "A run's self-contained HTML report: plots and a 3-D viewer"},
       {"export-frames", &scal3r::RunExportFrames, "Write the frames of a tensor file as PNG images"},
       {"synth", &scal3r::RunSynth, "Render a synthetic sequence with exact ground truth (offscreen)"},
       {"train", &scal3r::RunTrain, "Train a backbone or the relative-pose tokens on TartanAir / synthetic folders"},

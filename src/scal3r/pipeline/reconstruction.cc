@@ -16,6 +16,7 @@
 #include "scal3r/io/run_cameras.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
+#include "scal3r/report/run_report.h"
 #include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/render/synth.h"
 #include "scal3r/util/file_util.h"
@@ -323,9 +324,12 @@ class RunOutputWriter {
       AddCamera(r, frame, in);
       partial_trajectory_ << FormatTumLine(in.stamp, r.world_from_cam.ToMatrix()) << std::flush;
     }
+    nlohmann::ordered_json loops = nlohmann::ordered_json::array();
+    for (const LoopCandidate& l : r.loops) loops.push_back({l.query_frame, l.past_frame});
     timings_.push_back({{"view", r.view}, {"frame", frame.index}, {"forward_s", r.forward_s},
                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
-                        {"keyframe", r.keyframe.is_keyframe}});
+                        {"keyframe", r.keyframe.is_keyframe}, {"loops", loops},
+                        {"rss_mib", static_cast<double>(CurrentRssBytes()) / (1024.0 * 1024.0)}});
   }
 
   // The frames folder exports read: the input folder, or out/frames/ where the frames were saved.
@@ -459,6 +463,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
           {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
           {"device", o.device}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
+          {"report", o.report},
           {"model_string", b.model_string}};
 }
 
@@ -543,6 +548,14 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     e.overwrite = true;  // the run owns its folder
     const ExportSummary s = ExportRun(e);
     spdlog::info("{}: {} images, {} points", e.out.string(), s.images, s.points);
+  }
+  if (o.report) {
+    ReportOptions ro;
+    ro.run_dir = o.out;
+    if (std::filesystem::is_regular_file(o.out / "groundtruth.tum")) ro.ground_truth = o.out / "groundtruth.tum";
+    const ReportSummary s = WriteRunReport(ro);
+    spdlog::info("{}: report ({:.1f} MB, {} of {} points in the viewer)", s.path.string(), s.bytes / 1e6,
+                 s.viewer_points, s.points);
   }
   return summary;
 }

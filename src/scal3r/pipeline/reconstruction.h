@@ -50,6 +50,9 @@ struct ReconstructionOptions {
   // Exports written into out/<format>/ at the end (export/run_export.h). The frames come from the
   // input folder; a video or synth: input has its frames saved to out/frames/ for them.
   std::vector<ExportFormat> exports;
+  // Also write out/report.html (report/run_report.h), scored against out/groundtruth.tum when the
+  // input wrote one (synth:).
+  bool report = false;
 
   bool Check() const;
 };

@@ -3,10 +3,18 @@
 
 #include <cstdlib>
 #include <sstream>
+#include <cstdio>
 #include <string>
 #include <vector>
 
 namespace scal3r {
+
+// One number as printf's `format` (a single double conversion, e.g. "%.3f") prints it.
+inline std::string FormatNumber(const char* format, double value) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), format, value);
+  return buffer;
+}
 
 inline bool StartsWith(const std::string& s, const std::string& prefix) {
   return s.size() >= prefix.size() && s.compare(0, prefix.size(), prefix) == 0;
