@@ -53,6 +53,12 @@ std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv) {
 }
 
 std::filesystem::path FindModelFile(const std::string& file) {
+  std::string why;
+  if (auto path = TryFindModelFile(file, &why)) return *path;
+  throw Error(why);
+}
+
+std::optional<std::filesystem::path> TryFindModelFile(const std::string& file, std::string* why) {
   std::vector<std::filesystem::path> places;
   if (const char* env = std::getenv("SCAL3R_MODELS"); env != nullptr && *env != '\0') {
     places.push_back(env);
@@ -72,8 +78,11 @@ std::filesystem::path FindModelFile(const std::string& file) {
     if (std::filesystem::is_regular_file(dir / file)) return dir / file;
     searched += (searched.empty() ? "" : ", ") + dir.string();
   }
-  throw Error("model file " + file + " not found (searched " + searched +
-              "; set SCAL3R_MODELS to the folder that holds it, or pass --weights)");
+  if (why != nullptr) {
+    *why = "model file " + file + " not found (searched " + searched +
+           "; set SCAL3R_MODELS to the folder that holds it, or pass --weights)";
+  }
+  return std::nullopt;
 }
 
 }  // namespace scal3r

@@ -39,6 +39,8 @@ constexpr const char* kEmbeddedLoopModelFile = "scal3r-synth-loop.safetensors";
 // (models/), under the install prefix (<prefix>/share/scal3r/models beside <prefix>/bin), and in the
 // source tree the binary was built from. Throws scal3r::Error listing the places searched.
 std::filesystem::path FindModelFile(const std::string& file);
+// The same without throwing: nullopt and *why (the places searched) when it is not found.
+std::optional<std::filesystem::path> TryFindModelFile(const std::string& file, std::string* why = nullptr);
 
 // Progress of long work on stderr: "[what] done/total  rate frames/s  ETA s". On a terminal one line
 // is rewritten in place; otherwise a line is printed every `every` updates and at the end.

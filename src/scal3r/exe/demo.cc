@@ -90,11 +90,8 @@ int RunDemo(int argc, char** argv) {
     if (weights.empty()) {
       weights = FindModelFile(kEmbeddedModelFile);
       if (loop_weights.empty()) {
-        try {
-          loop_weights = FindModelFile(kEmbeddedLoopModelFile);
-        } catch (const Error&) {
-          // No embedded loop model: the loop variant is skipped and says why.
-        }
+        // No embedded loop model: the loop variant is skipped and says why.
+        loop_weights = TryFindModelFile(kEmbeddedLoopModelFile).value_or(std::filesystem::path());
       }
     }
     SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(weights)) << weights.string() << ": weights not found";

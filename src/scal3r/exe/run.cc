@@ -107,11 +107,12 @@ int RunRun(int argc, char** argv) {
     if (no_loop_closure) {
       o.loop_weights.clear();
     } else if (embedded && o.loop_weights.empty()) {
-      try {
-        o.loop_weights = FindModelFile(kEmbeddedLoopModelFile);
+      std::string why;
+      if (const auto loop = TryFindModelFile(kEmbeddedLoopModelFile, &why)) {
+        o.loop_weights = *loop;
         spdlog::info("loop closure: the embedded loop model {}", o.loop_weights.string());
-      } catch (const Error& e) {
-        spdlog::warn("no embedded loop model, loop closure off ({})", e.what());
+      } else {
+        spdlog::warn("no embedded loop model, loop closure off ({})", why);
       }
     }
     o.backbone = ResolveBackbone(o);
