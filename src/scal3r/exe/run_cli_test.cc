@@ -75,11 +75,17 @@ TEST_F(RunCliTest, Video) {
   const auto out = dir_ / "video_out";
   const testing::CliResult r = testing::RunScal3r(
       {"run", "--input", video.string(), "--weights", weights_.string(), "--out", out.string(), "--frame-interval", "2",
-       "--save-maps"},
+       "--save-maps", "--export", "colmap"},
       dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
   EXPECT_EQ(report["summary"]["frames"].get<int>(), 3);
+  // --export on a video: its frames are saved (as PNG) for the COLMAP model's images.
+  for (const char* name : {"frame_0.png", "frame_2.png", "frame_4.png"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(out / "frames" / name)) << name;
+    EXPECT_TRUE(std::filesystem::is_regular_file(out / "colmap" / "images" / name)) << name;
+  }
+  EXPECT_NE(ReadFileToString(out / "colmap" / "sparse" / "0" / "images.txt").find(" frame_2.png\n"), std::string::npos);
   // Per-frame maps: frames 0, 2, 4 of the video, H x W float32 .npy.
   for (const char* name : {"frame_0", "frame_2", "frame_4"}) {
     for (const char* kind : {"_depth.npy", "_conf.npy"}) {

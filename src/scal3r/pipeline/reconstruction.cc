@@ -402,6 +402,8 @@ class RunOutputWriter {
     RunFrameCamera c;
     c.index = frame.index;
     c.name = frame.name;
+    // Saved frames need an image extension (a video's frames are named frame_<n>).
+    if (save_frames_ && std::filesystem::path(c.name).extension().empty()) c.name += ".png";
     c.width = frame.image.width;
     c.height = frame.image.height;
     if (r.frame.intrinsic.defined()) {
@@ -421,7 +423,7 @@ class RunOutputWriter {
     cameras_.network_width = width;
     cameras_.network_height = height;
     cameras_.frames.push_back(c);
-    if (save_frames_) WriteImageRgb(o_.out / "frames" / frame.name, frame.image);
+    if (save_frames_) WriteImageRgb(o_.out / "frames" / c.name, frame.image);
   }
 
   const ReconstructionOptions& o_;
