@@ -260,8 +260,22 @@ ColmapModel BuildColmapModel(const ExportOptions& o, ExportSummary* summary) {
   return model;
 }
 
+// Whether `inner` is `outer` or lies below it.
+static bool IsWithin(const std::filesystem::path& inner, const std::filesystem::path& outer) {
+  const auto a = std::filesystem::weakly_canonical(std::filesystem::absolute(inner));
+  const auto b = std::filesystem::weakly_canonical(std::filesystem::absolute(outer));
+  auto ia = a.begin();
+  for (auto ib = b.begin(); ib != b.end(); ++ib, ++ia) {
+    if (ia == a.end() || *ia != *ib) return false;
+  }
+  return true;
+}
+
 ExportSummary ExportRun(const ExportOptions& o) {
   SCAL3R_THROW_CHECK(o.Check()) << "invalid ExportOptions";
+  // The output folder is replaced as a whole: it must not hold the run or the frames.
+  SCAL3R_THROW_CHECK(!IsWithin(o.run_dir, o.out) && !IsWithin(o.images, o.out))
+      << o.out.string() << ": the export folder would contain the run folder or the frames; choose another --out";
   if (std::filesystem::exists(o.out) && !o.overwrite) {
     SCAL3R_THROW_CHECK(std::filesystem::is_directory(o.out) && std::filesystem::is_empty(o.out))
         << o.out.string() << ": exists and is not empty (pass --overwrite to replace it)";

@@ -272,6 +272,14 @@ TEST(RunExport, BadInputIsNamedAndLeavesNothingThatLooksComplete) {
   o.overwrite = true;
   EXPECT_EQ(ExportRun(o).images, 3);
   EXPECT_FALSE(std::filesystem::exists(o.out / "mine.txt"));
+  // An output folder that holds the run or the frames is refused (it would be replaced).
+  ExportOptions inside = o;
+  inside.out = r.dir;
+  e = ErrorOf(inside);
+  EXPECT_NE(e.find("would contain the run folder or the frames"), std::string::npos) << e;
+  EXPECT_TRUE(std::filesystem::is_regular_file(r.run / "trajectory.tum"));
+  inside.out = r.frames;
+  EXPECT_NE(ErrorOf(inside).find("would contain"), std::string::npos);
   // cameras.json missing: named.
   std::filesystem::remove(r.run / "cameras.json");
   e = ErrorOf(o);
