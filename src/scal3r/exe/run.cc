@@ -81,6 +81,9 @@ int RunRun(int argc, char** argv) {
   app.add_option("--export", exports, "Also export the run: colmap, nerfstudio (comma-separated; into OUT/<format>/)")
       ->delimiter(',')
       ->check(CLI::IsMember({"colmap", "nerfstudio"}));
+  bool sync_global = false;
+  app.add_flag("--sync-global-solves", sync_global, "Run the pose graph's global solves inside the update instead of "
+               "in the background: slower, but the result no longer depends on timing (reproducible runs)");
   app.add_flag("--report", o.report, "Also write OUT/report.html (plots and a 3-D viewer; scored against the ground "
                "truth of a synth: input)");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
@@ -117,6 +120,7 @@ int RunRun(int argc, char** argv) {
     }
     o.backbone = ResolveBackbone(o);
     o.pipeline.enable_pgo = !skip_pgo;
+    o.pipeline.pgo.background = !sync_global;
     o.relative_pose = !no_relative_pose;
     o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
                                    : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;

@@ -50,6 +50,7 @@ TEST_F(RunCliTest, ImageFolderWithResets) {
   const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
   EXPECT_EQ(report["summary"]["frames"].get<int>(), 8);
   EXPECT_EQ(report["summary"]["views"].get<int>(), 10);  // two overlap views after resets
+  EXPECT_TRUE(report["options"]["background_global_solves"].get<bool>());  // the default
   EXPECT_EQ(report["frames"].size(), 10u);
   for (const char* key : {"forward_s", "keyframe_s", "pgo_s", "loop_s"}) EXPECT_TRUE(report["frames"][0].contains(key)) << key;
   EXPECT_GT(report["summary"]["fps"].get<double>(), 0.0);
@@ -142,7 +143,7 @@ TEST_F(RunCliTest, PresetsAndOverrides) {
   const auto out = dir_ / "preset_out";
   const testing::CliResult r = testing::RunScal3r(
       {"run", "--input", frames.string(), "--weights", weights_.string(), "--out", out.string(), "--preset", "kitti",
-       "--kf-window", "3", "--skip-pgo"},
+       "--kf-window", "3", "--skip-pgo", "--sync-global-solves"},
       dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json options = nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"];
@@ -152,6 +153,7 @@ TEST_F(RunCliTest, PresetsAndOverrides) {
   EXPECT_EQ(options["reset_interval"].get<int>(), 10);
   EXPECT_EQ(options["num_init_frames"].get<int>(), 2);
   EXPECT_FALSE(options["pgo"].get<bool>());
+  EXPECT_FALSE(options["background_global_solves"].get<bool>());  // --sync-global-solves
   EXPECT_EQ(testing::RunScal3r({"run", "--input", frames.string(), "--weights", weights_.string(), "--preset", "nope"}, dir_)
                 .exit_code,
             2);
