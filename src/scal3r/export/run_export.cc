@@ -6,7 +6,6 @@
 
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
-#include <unistd.h>
 
 #include "scal3r/io/image_preprocess.h"
 #include "scal3r/io/ply_writer.h"
@@ -121,16 +120,16 @@ std::vector<ColoredPoint> ExportPoints(const ExportOptions& o, ExportSummary* su
   return VoxelDownsample(cloud, voxel);
 }
 
+bool HasDistortion(const RunCameras& c) { return c.calibration && !c.calibration->distortion.empty(); }
+
 // One camera's parameters in COLMAP's pixel convention.
 std::vector<double> ColmapParams(const PinholeIntrinsics& k, const RunCameras& cameras) {
   std::vector<double> p = {k.fx, k.fy, k.cx + 0.5, k.cy + 0.5};
-  if (cameras.calibration && !cameras.calibration->distortion.empty()) {
+  if (HasDistortion(cameras)) {
     p.insert(p.end(), cameras.calibration->distortion.begin(), cameras.calibration->distortion.end());
   }
   return p;
 }
-
-bool HasDistortion(const RunCameras& c) { return c.calibration && !c.calibration->distortion.empty(); }
 
 void PlaceImages(const ExportOptions& o, const RunData& d, const std::filesystem::path& dir) {
   std::filesystem::create_directories(dir / "images");
@@ -208,8 +207,10 @@ bool ExportOptions::Check() const {
   return true;
 }
 
-ColmapModel BuildColmapModel(const ExportOptions& o, ExportSummary* summary) {
-  const RunData d = ReadRun(o);
+namespace {
+
+// The COLMAP model of a run already read (ReadRun).
+ColmapModel BuildColmapModel(const ExportOptions& o, const RunData& d, ExportSummary* summary) {
   ColmapModel model;
   const RunCameras& c = d.cameras;
   const std::string camera_model = HasDistortion(c) ? "OPENCV" : "PINHOLE";
@@ -261,7 +262,7 @@ ColmapModel BuildColmapModel(const ExportOptions& o, ExportSummary* summary) {
 }
 
 // Whether `inner` is `outer` or lies below it.
-static bool IsWithin(const std::filesystem::path& inner, const std::filesystem::path& outer) {
+bool IsWithin(const std::filesystem::path& inner, const std::filesystem::path& outer) {
   const auto a = std::filesystem::weakly_canonical(std::filesystem::absolute(inner));
   const auto b = std::filesystem::weakly_canonical(std::filesystem::absolute(outer));
   auto ia = a.begin();
@@ -269,6 +270,12 @@ static bool IsWithin(const std::filesystem::path& inner, const std::filesystem::
     if (ia == a.end() || *ia != *ib) return false;
   }
   return true;
+}
+
+}  // namespace
+
+ColmapModel BuildColmapModel(const ExportOptions& o, ExportSummary* summary) {
+  return BuildColmapModel(o, ReadRun(o), summary);
 }
 
 ExportSummary ExportRun(const ExportOptions& o) {
@@ -288,7 +295,7 @@ ExportSummary ExportRun(const ExportOptions& o) {
   try {
     PlaceImages(o, d, staging);
     if (o.format == ExportFormat::kColmap) {
-      const ColmapModel model = BuildColmapModel(o, &summary);
+      const ColmapModel model = BuildColmapModel(o, d, &summary);
       WriteColmapText(model, staging / "sparse" / "0");
       WriteColmapBinary(model, staging / "sparse" / "0");
     } else {
