@@ -16,9 +16,9 @@
 #include "scal3r/io/run_cameras.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/nn/cut3r_loader.h"
-#include "scal3r/report/run_report.h"
 #include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/render/synth.h"
+#include "scal3r/report/run_report.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
@@ -347,6 +347,10 @@ class RunOutputWriter {
       if (is_overlap_[v]) continue;
       trajectory.timestamps_s.push_back(stamps_from_names ? stamp_of_view_[v] : static_cast<double>(frame_of_view_[v]));
       trajectory.world_from_cam.push_back(poses[v].ToMatrix());
+      // cameras.json: one entry per trajectory line, with its timestamp and keyframe flag.
+      RunFrameCamera& camera = cameras_.frames[trajectory.size() - 1];
+      camera.timestamp = trajectory.timestamps_s.back();
+      camera.keyframe = keyframes.count(static_cast<frame_t>(v)) > 0;
     }
     WriteTumTrajectory(o_.out / "trajectory.tum", trajectory);
     if (o_.kitti_trajectory) WriteKittiTrajectory(o_.out / "trajectory.kitti", trajectory);
@@ -366,11 +370,8 @@ class RunOutputWriter {
       }
     }
     WritePly(o_.out / "points.ply", cloud);
-    for (size_t i = 0, v = 0; v < poses.size(); ++v) {
-      if (is_overlap_[v]) continue;
-      cameras_.frames[i].timestamp = stamps_from_names ? stamp_of_view_[v] : static_cast<double>(frame_of_view_[v]);
-      cameras_.frames[i++].keyframe = keyframes.count(static_cast<frame_t>(v)) > 0;
-    }
+    cameras_.network_width = frame_hw[1];
+    cameras_.network_height = frame_hw[0];
     ComputeMedianIntrinsics(&cameras_);
     WriteRunCameras(o_.out / "cameras.json", cameras_);
     summary->points = static_cast<int64_t>(cloud.size());
@@ -420,8 +421,6 @@ class RunOutputWriter {
       }
     }
     c.original = NetworkToOriginalIntrinsics(c.network, in.pre, frame.image.width, frame.image.height);
-    cameras_.network_width = width;
-    cameras_.network_height = height;
     cameras_.frames.push_back(c);
     if (save_frames_) WriteImageRgb(o_.out / "frames" / c.name, frame.image);
   }

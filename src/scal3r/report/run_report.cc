@@ -7,7 +7,6 @@
 
 #include <nlohmann/json.hpp>
 
-#include "scal3r/eval/statistics.h"
 #include "scal3r/eval/trajectory_evaluation.h"
 #include "scal3r/io/ply_writer.h"
 #include "scal3r/io/run_cameras.h"
@@ -42,8 +41,6 @@ std::string Base64(const void* data, size_t size) {
   }
   return out;
 }
-
-std::string Fmt(double v, const char* format) { return FormatNumber(format, v); }
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
@@ -285,7 +282,7 @@ ReportSummary WriteRunReport(const ReportOptions& options) {
     html << "<tr><th>" << HtmlEscape(item.key()) << "</th><td>" << HtmlEscape(item.value().dump()) << "</td></tr>";
   }
   if (summary.ate_rmse) {
-    html << "<tr><th>ATE RMSE (Sim(3), m)</th><td>" << Fmt(*summary.ate_rmse, "%.4f") << " against "
+    html << "<tr><th>ATE RMSE (Sim(3), m)</th><td>" << FormatNumber("%.4f", *summary.ate_rmse) << " against "
          << HtmlEscape(options.ground_truth.string()) << "</td></tr>";
   }
   html << "</table>";
@@ -353,8 +350,8 @@ ReportSummary WriteRunReport(const ReportOptions& options) {
            {"forward", &forward_ms}, {"keyframes", &keyframe_ms}, {"PGO", &pgo_ms}, {"loops", &loop_ms},
            {"total", &total_ms}}) {
     const double mx = values->empty() ? 0 : *std::max_element(values->begin(), values->end());
-    html << "<tr><td>" << name << "</td><td>" << Fmt(Percentile(*values, 0.5), "%.2f") << "</td><td>"
-         << Fmt(Percentile(*values, 0.99), "%.2f") << "</td><td>" << Fmt(mx, "%.2f") << "</td></tr>";
+    html << "<tr><td>" << name << "</td><td>" << FormatNumber("%.2f", Percentile(*values, 0.5)) << "</td><td>"
+         << FormatNumber("%.2f", Percentile(*values, 0.99)) << "</td><td>" << FormatNumber("%.2f", mx) << "</td></tr>";
   }
   html << "</table>";
 
