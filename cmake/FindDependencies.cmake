@@ -24,6 +24,10 @@ add_library(scal3r_libzip INTERFACE)
 target_link_libraries(scal3r_libzip INTERFACE ${SCAL3R_LIBZIP})
 target_include_directories(scal3r_libzip INTERFACE ${SCAL3R_LIBZIP_INCLUDE})
 find_package(tinyobjloader REQUIRED)
+# The live view's HTTP server (report/live_view.h): Debian's cpp-httplib, through its pkg-config
+# file (its flags say which build of the library it is: OpenSSL, zlib and brotli support).
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 if(SCAL3R_BUILD_TESTS)
   find_package(GTest REQUIRED)

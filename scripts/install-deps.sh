@@ -28,6 +28,8 @@ packages=(
   colmap
   # the run report: three.js embedded at build time (report/), and the headless browser its test opens
   libjs-three chromium
+  # the live view of `scal3r run --serve` (report/live_view.h): a small HTTP server library
+  libcpp-httplib-dev
   # photographic textures and CC0 furniture meshes for synthetic worlds, read at run time
   # (optional at run time; see docs/synth.md)
   mate-backgrounds sweethome3d-furniture

@@ -38,6 +38,8 @@ scal3r_add_cli_test(run_stream3r_cli_test opencv_core opencv_imgcodecs)
 scal3r_add_cli_test(train_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)
 scal3r_add_cli_test(bench_cli_test)
 scal3r_add_cli_test(synth_cli_test)
+# `run --serve`: the live view of a run read on loopback (httplib's client).
+scal3r_add_cli_test(serve_cli_test scal3r::io scal3r::report PkgConfig::HTTPLIB)
 # The committed demonstration model (models/): metadata, a run without --weights, depth bounds.
 scal3r_add_cli_test(embedded_model_test scal3r::io)
 if(SCAL3R_BUILD_TESTS)

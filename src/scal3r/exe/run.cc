@@ -86,6 +86,12 @@ int RunRun(int argc, char** argv) {
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");
   app.add_flag("--report", o.report, "Also write OUT/report.html (plots and a 3-D viewer; scored against the ground "
                "truth of a synth: input)");
+  app.add_option("--serve", o.serve_port, "Live view on http://127.0.0.1:PORT/ while the run goes (poses and points "
+                 "pushed as frames arrive; 0: any free port, printed)")
+      ->check(CLI::Range(0, 65535));
+  app.add_option("--serve-linger", o.serve_linger_s, "With --serve: keep serving this many seconds after the run "
+                 "(-1: until Ctrl-C)")
+      ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     o.exports.clear();

@@ -200,4 +200,11 @@ std::vector<Rigid3d> OnlinePipeline::Finalize() {
   return poses;
 }
 
+std::vector<Rigid3d> OnlinePipeline::CurrentPoses() const {
+  if (!graph_) return online_;
+  std::vector<Rigid3d> poses;
+  for (frame_t v = 0; v < next_view_; ++v) poses.push_back(graph_->Estimate(v));
+  return poses;
+}
+
 }  // namespace scal3r

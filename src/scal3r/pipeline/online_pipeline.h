@@ -82,6 +82,10 @@ class OnlinePipeline {
   // Finishes the pose graph and returns the final pose of every view processed.
   std::vector<Rigid3d> Finalize();
 
+  // The current estimate of every view processed so far: the pose graph's (which later views,
+  // global solves and loop closures go on refining) or the online poses without PGO.
+  std::vector<Rigid3d> CurrentPoses() const;
+
   const std::set<frame_t>& keyframes() const { return keyframes_; }
   int64_t num_views() const { return next_view_; }
 

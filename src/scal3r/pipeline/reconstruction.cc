@@ -4,8 +4,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <array>
+#include <chrono>
 #include <fstream>
 #include <set>
+#include <thread>
 
 #include <nlohmann/json.hpp>
 
@@ -18,6 +20,7 @@
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/render/synth.h"
+#include "scal3r/report/live_view.h"
 #include "scal3r/report/run_report.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
@@ -142,6 +145,8 @@ bool ReconstructionOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(point_subsample, 1);
   SCAL3R_CHECK_OPTION_GE(size, 0);
   SCAL3R_CHECK_OPTION_GE(cache_window, 0);
+  SCAL3R_CHECK_OPTION_GE(serve_port, -1);
+  SCAL3R_CHECK_OPTION_LE(serve_port, 65535);
   return frames.Check() && pipeline.Check();
 }
 
@@ -332,6 +337,13 @@ class RunOutputWriter {
                         {"rss_mib", static_cast<double>(CurrentRssBytes()) / (1024.0 * 1024.0)}});
   }
 
+  // The points of the view just added when it was a keyframe (camera frame), else null.
+  const KeyframePoints* last_keyframe_points() const {
+    return !clouds_.empty() && !frame_of_view_.empty() && clouds_.back().view + 1 == static_cast<frame_t>(frame_of_view_.size())
+               ? &clouds_.back()
+               : nullptr;
+  }
+
   // The frames folder exports read: the input folder, or out/frames/ where the frames were saved.
   std::filesystem::path frames_folder() const { return save_frames_ ? o_.out / "frames" : o_.input; }
 
@@ -437,6 +449,78 @@ class RunOutputWriter {
   nlohmann::ordered_json timings_ = nlohmann::ordered_json::array();
 };
 
+// `--serve`: the live view's events from the loop. Corrected poses go out after a loop closure
+// and every `refresh` views (at least 10, a twentieth of the views so far: the event carries
+// every pose, so its cost is kept linear over a run).
+class LivePublisher {
+ public:
+  LivePublisher(const ReconstructionOptions& o, int64_t expected_frames) : linger_s_(o.serve_linger_s) {
+    LiveViewOptions lo;
+    lo.port = o.serve_port;
+    lo.title = "scal3r run: " + o.input.string();
+    lo.expected_frames = expected_frames;
+    if (o.report) lo.report = o.out / "report.html";
+    server_ = std::make_unique<LiveViewServer>(lo);
+    spdlog::info("live view: {}", server_->url());
+  }
+
+  void AddView(const ViewResult& r, int64_t frame, int64_t frames_done, double seconds, const KeyframePoints* points,
+               const OnlinePipeline& pipeline) {
+    LiveViewUpdate u;
+    u.view = r.view;
+    u.frame = frame;
+    u.position = r.world_from_cam.translation();
+    u.keyframe = r.keyframe.is_keyframe;
+    for (const LoopCandidate& l : r.loops) u.loops.emplace_back(l.query_frame, l.past_frame);
+    u.frames_done = frames_done;
+    u.fps = seconds > 0 ? static_cast<double>(frames_done) / seconds : 0.0;
+    server_->PublishView(u);
+    if (points != nullptr) {
+      LiveKeyframe k;
+      k.view = r.view;
+      k.world_from_cam = r.world_from_cam.ToMatrix();
+      k.points_cam = points->points;
+      k.colors = points->colors;
+      server_->PublishKeyframe(k);
+    }
+    const int64_t views = r.view + 1;
+    if (!r.loops.empty() || views - last_refresh_ >= std::max<int64_t>(10, views / 20)) {
+      Publish(pipeline.CurrentPoses(), pipeline.keyframes());
+      last_refresh_ = views;
+    }
+  }
+
+  // The final poses and the end; then serves on for the linger time.
+  void Finish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes,
+              const ReconstructionSummary& summary, bool report_written) {
+    Publish(poses, keyframes);
+    const nlohmann::json s = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
+                              {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds}};
+    server_->PublishDone(s.dump(), report_written);
+    if (linger_s_ != 0) {
+      spdlog::info("live view: the run is done; serving {} at {} (Ctrl-C stops)",
+                   linger_s_ < 0 ? std::string("until stopped") : FormatNumber("%.0f s more", linger_s_),
+                   server_->url());
+      const Timer lingering;
+      while (linger_s_ < 0 || lingering.ElapsedSeconds() < linger_s_) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+    }
+    server_->Stop();
+  }
+
+ private:
+  void Publish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes) {
+    std::vector<Eigen::Matrix4d> m;
+    for (const Rigid3d& p : poses) m.push_back(p.ToMatrix());
+    server_->PublishPoses(m, std::vector<int64_t>(keyframes.begin(), keyframes.end()));
+  }
+
+  std::unique_ptr<LiveViewServer> server_;
+  double linger_s_ = 0.0;
+  int64_t last_refresh_ = 0;
+};
+
 nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBackbone& b, bool relative_pose,
                                      const OnlinePipelineOptions& pipeline) {
   const bool loop_closure = pipeline.enable_loop_closure;
@@ -465,7 +549,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
           {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
           {"device", o.device}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
-          {"report", o.report},
+          {"report", o.report}, {"serve_port", o.serve_port},
           {"model_string", b.model_string}};
 }
 
@@ -486,6 +570,9 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   RunBackbone b = ResolveRunBackbone(o, metadata);
   const Timer total;
   auto source = OpenReconstructionInput(o);
+  // The live view listens before anything is loaded or written: a port in use fails first.
+  std::unique_ptr<LivePublisher> live;
+  if (o.serve_port >= 0) live = std::make_unique<LivePublisher>(o, source->size_hint());
   const torch::Device device(o.device);
   LoadRunBackbone(o, device, &b);
   bool relative_pose = o.relative_pose;
@@ -529,6 +616,9 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
       writer.AddView(r, *frame, in, copy == 1);
+      if (live) {
+        live->AddView(r, frame->index, summary.frames, total.ElapsedSeconds(), writer.last_keyframe_points(), pipeline);
+      }
       ++summary.views;
     }
     if (progress) progress(summary.frames, expected_frames);
@@ -559,6 +649,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     spdlog::info("{}: report ({:.1f} MB, {} of {} points in the viewer)", s.path.string(), s.bytes / 1e6,
                  s.viewer_points, s.points);
   }
+  if (live) live->Finish(poses, pipeline.keyframes(), summary, o.report);
   return summary;
 }
 

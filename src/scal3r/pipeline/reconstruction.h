@@ -53,6 +53,11 @@ struct ReconstructionOptions {
   // Also write out/report.html (report/run_report.h), scored against out/groundtruth.tum when the
   // input wrote one (synth:).
   bool report = false;
+  // The live view (report/live_view.h) on 127.0.0.1:serve_port (0: any free port; -1: off): poses
+  // and keyframe points pushed as views arrive, corrected poses after loop closures. After the
+  // run it keeps serving for serve_linger_s seconds (< 0: until the process is stopped).
+  int serve_port = -1;
+  double serve_linger_s = 0.0;
 
   bool Check() const;
 };
@@ -87,7 +92,8 @@ std::string ResolveBackbone(const ReconstructionOptions& options);
 std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& options);
 
 // Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
-// differently sized frames), leaving what was written valid.
+// differently sized frames), leaving what was written valid. With serve_port >= 0 the live view's
+// address is logged ("live view: http://127.0.0.1:PORT/") once it listens.
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
                                         const std::function<void(int64_t done, int64_t total)>& progress = nullptr);
 

@@ -10,37 +10,14 @@
 #include "scal3r/eval/trajectory_evaluation.h"
 #include "scal3r/io/ply_writer.h"
 #include "scal3r/io/run_cameras.h"
+#include "scal3r/report/report_page.h"
 #include "scal3r/report/svg_plot.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
 
-// three.js and its OrbitControls, embedded by report_assets.S when the build found libjs-three.
-#ifdef SCAL3R_REPORT_THREE_JS
-extern "C" const char scal3r_three_js_start[];
-extern "C" const char scal3r_three_js_end[];
-extern "C" const char scal3r_orbit_controls_js_start[];
-extern "C" const char scal3r_orbit_controls_js_end[];
-#endif
-
 namespace scal3r {
 namespace {
-
-std::string Base64(const void* data, size_t size) {
-  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  const auto* p = static_cast<const uint8_t*>(data);
-  std::string out;
-  out.reserve((size + 2) / 3 * 4);
-  for (size_t i = 0; i < size; i += 3) {
-    const uint32_t n = (uint32_t(p[i]) << 16) | (i + 1 < size ? uint32_t(p[i + 1]) << 8 : 0) |
-                       (i + 2 < size ? uint32_t(p[i + 2]) : 0);
-    out += table[(n >> 18) & 63];
-    out += table[(n >> 12) & 63];
-    out += i + 1 < size ? table[(n >> 6) & 63] : '=';
-    out += i + 2 < size ? table[n & 63] : '=';
-  }
-  return out;
-}
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
@@ -91,21 +68,6 @@ SvgSeries PositionSeries(const std::string& name, const std::string& color, cons
   }
   return s;
 }
-
-const char* kStyle = R"CSS(
-body { font-family: system-ui, sans-serif; margin: 24px; color: #222; background: #fafafa; }
-h1 { font-size: 22px; margin-bottom: 4px; } h2 { font-size: 17px; margin-top: 28px; }
-.note { color: #666; font-size: 13px; }
-table { border-collapse: collapse; font-size: 13px; margin: 8px 0; }
-td, th { border: 1px solid #ddd; padding: 3px 8px; text-align: left; } th { background: #f0f0f0; }
-.plots { display: flex; flex-wrap: wrap; gap: 12px; }
-svg.plot { border: 1px solid #ddd; }
-svg .title { font-size: 13px; font-weight: 600; } svg .tick { font-size: 10px; fill: #555; }
-svg .label { font-size: 11px; fill: #333; } svg .legend { font-size: 11px; }
-svg .grid { stroke: #eee; } svg .frame { fill: none; stroke: #999; }
-#viewer { width: 100%; max-width: 1100px; height: 620px; background: #1e1e24; border: 1px solid #ccc; }
-details { margin-top: 8px; }
-)CSS";
 
 // The viewer: decodes the embedded cloud, draws points, trajectory and frusta, OrbitControls.
 // body[data-viewer] says how far it got (ready / no-webgl / missing), body[data-errors] counts
@@ -268,7 +230,7 @@ ReportSummary WriteRunReport(const ReportOptions& options) {
 
   std::ostringstream html;
   html << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>scal3r run report: " << HtmlEscape(dir.string())
-       << "</title><style>" << kStyle << "</style></head><body data-viewer=\"" << (summary.viewer ? "pending" : "missing")
+       << "</title><style>" << ReportStyle() << "</style></head><body data-viewer=\"" << (summary.viewer ? "pending" : "missing")
        << "\" data-errors=\"0\">";
   html << "<script>window.addEventListener('error', function () { document.body.dataset.errors = "
           "String(Number(document.body.dataset.errors) + 1); });</script>";
@@ -439,10 +401,7 @@ ReportSummary WriteRunReport(const ReportOptions& options) {
     data["extent"] = extent;
     data["point_size"] = std::max(extent / 600.0, 1e-4);
     html << "<script>window.SCAL3R_DATA = " << data.dump() << ";</script>";
-#ifdef SCAL3R_REPORT_THREE_JS
-    html << "<script>" << std::string(scal3r_three_js_start, scal3r_three_js_end) << "</script>";
-    html << "<script>" << std::string(scal3r_orbit_controls_js_start, scal3r_orbit_controls_js_end) << "</script>";
-#endif
+    html << EmbeddedThreeJsScripts();
     html << "<script>" << kViewerJs << "</script>";
   } else {
     // No three.js in this build: a static top view of (a subsample of) the cloud.
