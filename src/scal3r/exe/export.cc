@@ -66,6 +66,10 @@ int RunExport(int argc, char** argv) {
     std::printf("scal3r export %s: %lld images, %lld camera(s), %lld points (voxel %.4g) in %s\n", format.c_str(),
                 static_cast<long long>(s.images), static_cast<long long>(s.cameras), static_cast<long long>(s.points),
                 s.voxel_size, o.out.string().c_str());
+    if (s.observations > 0) {
+      std::printf("  tracks: %lld observations, mean reprojection error %.2f px\n",
+                  static_cast<long long>(s.observations), s.mean_reprojection_error);
+    }
     return kExitSuccess;
   });
 }

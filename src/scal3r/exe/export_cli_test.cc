@@ -1,6 +1,7 @@
 // `scal3r run --export` / `--calib` / `--report`, `scal3r export` and `scal3r report` end to end on
 // the tiny fixture model
 // ($SCAL3R_CUT3R_FIXTURE, default ../shared/fixtures/cut3r_tiny), checked with Debian's colmap.
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -91,6 +92,43 @@ TEST_F(ExportCliTest, RunExportsAColmapModelColmapAcceptsAndNerfstudioTransforms
   for (const auto& f : ns["frames"]) {
     EXPECT_TRUE(std::filesystem::is_regular_file(out / "nerfstudio" / f["file_path"].get<std::string>()));
   }
+}
+
+// Tracks of a run of the embedded model (the tiny random weights put their points behind the
+// cameras): the keyframe pixels the points came from, inside the 96 x 64 frames (COLMAP
+// pixels), each 2-D point listed in its point's track; colmap counts the same and finds a small
+// reprojection error.
+TEST_F(ExportCliTest, AColmapExportOfTheEmbeddedModelHasTracksColmapCounts) {
+  if (!testing::HaveColmap()) GTEST_SKIP() << "colmap is not installed (scripts/install-deps.sh installs Debian's colmap)";
+  const auto out = dir_ / "embedded";
+  const testing::CliResult r = testing::RunScal3r(
+      {"run", "--input", "synth:indoor?seed=9&frames=8&size=96x64", "--out", out.string(), "--export", "colmap"}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto sparse = out / "colmap" / "sparse" / "0";
+  int rc = 0;
+  const std::string analysis = testing::RunColmap("model_analyzer --path " + sparse.string(), &rc);
+  ASSERT_EQ(rc, 0) << analysis;
+  const ColmapModel text = ReadColmapText(sparse);
+  size_t observations = 0;
+  for (const auto& [id, im] : text.images) {
+    for (size_t k = 0; k < im.points2d.size(); ++k) {
+      EXPECT_GE(im.points2d[k].x(), 0.0);
+      EXPECT_LE(im.points2d[k].x(), 96.0);
+      EXPECT_GE(im.points2d[k].y(), 0.0);
+      EXPECT_LE(im.points2d[k].y(), 64.0);
+      const auto& track = text.points.at(static_cast<uint64_t>(im.point3d_ids[k])).track;
+      EXPECT_TRUE(std::any_of(track.begin(), track.end(),
+                              [&](const ColmapTrackElement& e) { return e.image_id == id && e.point2d_idx == k; }));
+    }
+    observations += im.points2d.size();
+  }
+  EXPECT_GT(observations, 1000u);
+  EXPECT_NE(analysis.find("Observations: " + std::to_string(observations)), std::string::npos) << analysis;
+  const size_t at = analysis.find("Mean reprojection error: ");
+  ASSERT_NE(at, std::string::npos) << analysis;
+  const double error = std::stod(analysis.substr(at + 25));
+  EXPECT_GT(error, 0.0);
+  EXPECT_LT(error, 9.6) << "a tenth of the frame";
 }
 
 TEST_F(ExportCliTest, CalibrationReplacesTheEstimateAndExportReadsTheRunsInput) {

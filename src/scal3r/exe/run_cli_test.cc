@@ -2,6 +2,7 @@
 // ../shared/fixtures/cut3r_tiny) with generated frames: an image folder with resets, a video,
 // and bad input.
 #include <cmath>
+#include <cstring>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -54,14 +55,26 @@ TEST_F(RunCliTest, ImageFolderWithResets) {
   EXPECT_EQ(report["frames"].size(), 10u);
   for (const char* key : {"forward_s", "keyframe_s", "pgo_s", "loop_s"}) EXPECT_TRUE(report["frames"][0].contains(key)) << key;
   EXPECT_GT(report["summary"]["fps"].get<double>(), 0.0);
-  // The point cloud: binary little-endian PLY, x y z float + uchar rgb, size consistent.
+  // The point cloud: binary little-endian PLY, x y z float + uchar rgb + where each point was
+  // seen (int row of the 8 frames, float u v inside the 120 x 80 frame), size consistent.
   const std::string ply = ReadFileToString(out / "points.ply");
   ASSERT_EQ(ply.rfind("ply\nformat binary_little_endian 1.0\n", 0), 0u);
+  EXPECT_NE(ply.find("property uchar blue\nproperty int frame\nproperty float u\nproperty float v\nend_header\n"),
+            std::string::npos);
   const size_t header_end = ply.find("end_header\n") + 11;
   const size_t count_at = ply.find("element vertex ") + 15;
   const long count = std::stol(ply.substr(count_at));
   EXPECT_GT(count, 0);
-  EXPECT_EQ(ply.size() - header_end, static_cast<size_t>(count) * 15);
+  ASSERT_EQ(ply.size() - header_end, static_cast<size_t>(count) * 27);
+  for (long i = 0; i < count; ++i) {
+    int32_t row = 0;
+    float u = 0, v = 0;
+    std::memcpy(&row, ply.data() + header_end + 27 * i + 15, 4);
+    std::memcpy(&u, ply.data() + header_end + 27 * i + 19, 4);
+    std::memcpy(&v, ply.data() + header_end + 27 * i + 23, 4);
+    ASSERT_TRUE(row >= 0 && row < 8 && u >= -0.5f && u <= 119.5f && v >= -0.5f && v <= 79.5f)
+        << "vertex " << i << ": row " << row << " at " << u << ", " << v;
+  }
   EXPECT_FALSE(ReadFileToString(out / "keyframes.txt").empty());
 }
 

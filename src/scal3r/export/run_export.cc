@@ -60,13 +60,31 @@ void CheckImages(const ExportOptions& o, const RunData& d) {
   }
 }
 
-// Mean position and colour per voxel, in order of first occurrence.
-std::vector<ColoredPoint> VoxelDownsample(const std::vector<ColoredPoint>& points, double voxel) {
-  if (voxel <= 0) return points;
+// Where a point of the export was seen: a row of the run (trajectory / cameras.json) and the
+// pixel there (OpenCV pixels of the original frame).
+struct PointSource {
+  int32_t row = -1;
+  float u = 0.0f, v = 0.0f;
+};
+
+// Mean position and colour per voxel, in order of first occurrence; `sources` (optional) gets
+// each output point's sources, one per row (the first point of the voxel seen there).
+std::vector<ColoredPoint> VoxelDownsample(const std::vector<ColoredPoint>& points, double voxel,
+                                          std::vector<std::vector<PointSource>>* sources = nullptr) {
+  if (voxel <= 0) {
+    if (sources != nullptr) {
+      sources->assign(points.size(), {});
+      for (size_t i = 0; i < points.size(); ++i) {
+        if (points[i].frame >= 0) (*sources)[i].push_back({points[i].frame, points[i].u, points[i].v});
+      }
+    }
+    return points;
+  }
   struct Cell {
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
     int64_t n = 0;
+    std::vector<PointSource> seen;
   };
   std::unordered_map<uint64_t, size_t> index;
   std::vector<Cell> cells;
@@ -81,10 +99,15 @@ std::vector<ColoredPoint> VoxelDownsample(const std::vector<ColoredPoint>& point
     c.sum += p.position.cast<double>();
     c.rgb += Eigen::Vector3d(p.r, p.g, p.b);
     ++c.n;
+    if (sources != nullptr && p.frame >= 0 &&
+        std::none_of(c.seen.begin(), c.seen.end(), [&](const PointSource& s) { return s.row == p.frame; })) {
+      c.seen.push_back({p.frame, p.u, p.v});
+    }
   }
   std::vector<ColoredPoint> out;
   out.reserve(cells.size());
-  for (const Cell& c : cells) {
+  if (sources != nullptr) sources->clear();
+  for (Cell& c : cells) {
     ColoredPoint p;
     p.position = (c.sum / static_cast<double>(c.n)).cast<float>();
     const Eigen::Vector3d rgb = c.rgb / static_cast<double>(c.n);
@@ -92,6 +115,7 @@ std::vector<ColoredPoint> VoxelDownsample(const std::vector<ColoredPoint>& point
     p.g = static_cast<uint8_t>(std::lround(rgb.y()));
     p.b = static_cast<uint8_t>(std::lround(rgb.z()));
     out.push_back(p);
+    if (sources != nullptr) sources->push_back(std::move(c.seen));
   }
   return out;
 }
@@ -113,11 +137,29 @@ double AutoVoxelSize(const std::vector<ColoredPoint>& points) {
   return std::sqrt(diagonal2) / 512.0;
 }
 
-std::vector<ColoredPoint> ExportPoints(const ExportOptions& o, ExportSummary* summary) {
+std::vector<ColoredPoint> ExportPoints(const ExportOptions& o, ExportSummary* summary,
+                                      std::vector<std::vector<PointSource>>* sources = nullptr) {
   const std::vector<ColoredPoint> cloud = ReadPly(o.run_dir / "points.ply");
   const double voxel = o.voxel_size < 0 ? AutoVoxelSize(cloud) : o.voxel_size;
   if (summary != nullptr) summary->voxel_size = voxel;
-  return VoxelDownsample(cloud, voxel);
+  return VoxelDownsample(cloud, voxel, sources);
+}
+
+// The pixel (OpenCV) where `camera` (PINHOLE / OPENCV params in COLMAP's convention) sees the
+// camera-frame point `p`; false behind the camera.
+bool ProjectOpenCv(const ColmapCamera& camera, const Eigen::Vector3d& p, Eigen::Vector2d* pixel) {
+  if (!(p.z() > 0)) return false;
+  double x = p.x() / p.z(), y = p.y() / p.z();
+  const std::vector<double>& k = camera.params;
+  if (k.size() >= 8) {
+    const double r2 = x * x + y * y, radial = 1 + k[4] * r2 + k[5] * r2 * r2;
+    const double xd = x * radial + 2 * k[6] * x * y + k[7] * (r2 + 2 * x * x);
+    const double yd = y * radial + k[6] * (r2 + 2 * y * y) + 2 * k[7] * x * y;
+    x = xd;
+    y = yd;
+  }
+  *pixel = {k[0] * x + k[2] - 0.5, k[1] * y + k[3] - 0.5};
+  return true;
 }
 
 bool HasDistortion(const RunCameras& c) { return c.calibration && !c.calibration->distortion.empty(); }
@@ -129,6 +171,13 @@ std::vector<double> ColmapParams(const PinholeIntrinsics& k, const RunCameras& c
     p.insert(p.end(), cameras.calibration->distortion.begin(), cameras.calibration->distortion.end());
   }
   return p;
+}
+
+// One camera for every image needs one image size.
+void CheckSharedCameraSize(const RunFrameCamera& f, const RunFrameCamera& first) {
+  SCAL3R_THROW_CHECK(f.width == first.width && f.height == first.height)
+      << f.name << ": " << f.width << "x" << f.height << " differs from the first frame's " << first.width << "x"
+      << first.height << " (use per-frame cameras)";
 }
 
 void PlaceImages(const ExportOptions& o, const RunData& d, const std::filesystem::path& dir) {
@@ -157,6 +206,7 @@ nlohmann::ordered_json NerfstudioTransforms(const ExportOptions& o, const RunDat
   j["camera_model"] = "OPENCV";
   const RunFrameCamera& first = c.frames[d.selected.front()];
   if (!o.per_frame_cameras) {
+    for (const size_t i : d.selected) CheckSharedCameraSize(c.frames[i], first);
     const nlohmann::ordered_json shared = intrinsics_json(c.SharedIntrinsics(), first.width, first.height);
     for (const auto& item : shared.items()) j[item.key()] = item.value();
   }
@@ -223,11 +273,7 @@ ColmapModel BuildColmapModel(const ExportOptions& o, const RunData& d, ExportSum
       model.cameras[camera_id] = {camera_id, camera_model, static_cast<uint64_t>(f.width),
                                   static_cast<uint64_t>(f.height), ColmapParams(k, c)};
     } else {
-      const ColmapCamera& shared = model.cameras.at(1);
-      SCAL3R_THROW_CHECK(shared.width == static_cast<uint64_t>(f.width) &&
-                         shared.height == static_cast<uint64_t>(f.height))
-          << f.name << ": " << f.width << "x" << f.height << " differs from the first frame's " << shared.width << "x"
-          << shared.height << " (use per-frame cameras)";
+      CheckSharedCameraSize(f, c.frames[d.selected.front()]);
     }
     const Eigen::Matrix4d& world_from_cam = d.trajectory.world_from_cam[i];
     const Eigen::Matrix3d R = world_from_cam.topLeftCorner<3, 3>().transpose();
@@ -242,7 +288,14 @@ ColmapModel BuildColmapModel(const ExportOptions& o, const RunData& d, ExportSum
     im.name = f.name;
     model.images[im.id] = im;
   }
-  const std::vector<ColoredPoint> points = ExportPoints(o, summary);
+  // Tracks: each point's sources among the exported images, as 2-D points of those images
+  // (COLMAP pixels: +0.5), and its mean reprojection error through them (-1 without a track).
+  std::unordered_map<int32_t, uint32_t> image_of_row;
+  for (size_t n = 0; n < d.selected.size(); ++n) image_of_row[static_cast<int32_t>(d.selected[n])] = n + 1;
+  std::vector<std::vector<PointSource>> sources;
+  const std::vector<ColoredPoint> points = ExportPoints(o, summary, &sources);
+  int64_t observations = 0;
+  double error_sum = 0;
   for (size_t i = 0; i < points.size(); ++i) {
     ColmapPoint3D p;
     p.id = i + 1;
@@ -250,13 +303,34 @@ ColmapModel BuildColmapModel(const ExportOptions& o, const RunData& d, ExportSum
     p.r = points[i].r;
     p.g = points[i].g;
     p.b = points[i].b;
-    p.error = 0;
+    double error = 0;
+    for (const PointSource& s : sources[i]) {
+      const auto it = image_of_row.find(s.row);
+      if (it == image_of_row.end()) continue;
+      ColmapImage& im = model.images.at(it->second);
+      // The voxel's point behind that camera (a voxel mean, or a model's bad depth): not an
+      // observation COLMAP could use.
+      const Eigen::Matrix4d& world_from_cam = d.trajectory.world_from_cam[static_cast<size_t>(s.row)];
+      const Eigen::Vector3d in_cam =
+          world_from_cam.topLeftCorner<3, 3>().transpose() * (p.xyz - world_from_cam.topRightCorner<3, 1>());
+      Eigen::Vector2d seen;
+      if (!ProjectOpenCv(model.cameras.at(im.camera_id), in_cam, &seen) || !seen.allFinite()) continue;
+      error += (seen - Eigen::Vector2d(s.u, s.v)).norm();
+      p.track.push_back({im.id, static_cast<uint32_t>(im.points2d.size())});
+      im.points2d.emplace_back(s.u + 0.5, s.v + 0.5);
+      im.point3d_ids.push_back(static_cast<int64_t>(p.id));
+    }
+    p.error = p.track.empty() ? -1.0 : error / static_cast<double>(p.track.size());
+    observations += static_cast<int64_t>(p.track.size());
+    error_sum += error;
     model.points[p.id] = p;
   }
   if (summary != nullptr) {
     summary->images = static_cast<int64_t>(model.images.size());
     summary->cameras = static_cast<int64_t>(model.cameras.size());
     summary->points = static_cast<int64_t>(model.points.size());
+    summary->observations = observations;
+    summary->mean_reprojection_error = observations > 0 ? error_sum / static_cast<double>(observations) : 0.0;
   }
   return model;
 }

@@ -5,8 +5,11 @@
 //
 // COLMAP (`out/`): images/ (the frames, copied or linked), sparse/0/{cameras,images,points3D} in
 // both .txt and .bin; PINHOLE cameras at the original size (OPENCV when the calibration has
-// distortion); images with world-to-camera poses (OpenCV axes) and empty observation lists;
-// points3D from the cloud after a voxel grid (mean position and colour per voxel), no tracks.
+// distortion); images with world-to-camera poses (OpenCV axes); points3D from the cloud after a
+// voxel grid (mean position and colour per voxel) with tracks: where points.ply records the
+// keyframe pixel a point came from, each voxel's point is observed there (one observation per
+// exported image, the first point of the voxel seen in it), with its reprojection error through
+// the exported camera. Images list those observations as their 2-D points.
 // nerfstudio (`out/`): images/, transforms.json (camera_model OPENCV, fl_x fl_y cx cy w h and
 // k1 k2 p1 p2, per frame file_path and camera-to-world transform_matrix in the OpenGL convention,
 // ply_file_path) and points3D.ply. Pixel coordinates follow each tool (centre of the top-left
@@ -48,6 +51,10 @@ struct ExportSummary {
   int64_t cameras = 0;
   int64_t points = 0;
   double voxel_size = 0;
+  // COLMAP: the 2-D observations of the points' tracks (a point seen by a keyframe pixel the run
+  // recorded in points.ply) and their mean reprojection error in pixels.
+  int64_t observations = 0;
+  double mean_reprojection_error = 0;
 };
 
 // Throws scal3r::Error (nothing left at `out`) for a run folder without trajectory.tum,

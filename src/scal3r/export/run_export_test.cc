@@ -73,12 +73,21 @@ FakeRun MakeRun(const std::string& name) {
   cameras.median_original = kTrue;  // what the shared camera uses
   WriteRunCameras(r.run / "cameras.json", cameras);
   WriteTumTrajectory(r.run / "trajectory.tum", r.trajectory);
+  // Each point seen by row 0, 1 (not a keyframe) or 2, at its pixel through that row's own
+  // (original) intrinsics.
   for (int i = 0; i < 500; ++i) {
     ColoredPoint p;
     p.position = Eigen::Vector3f(u(rng), u(rng), u(rng));
     p.r = static_cast<uint8_t>(i % 256);
     p.g = 10;
     p.b = 200;
+    p.frame = i % 3;
+    const PinholeIntrinsics& k = cameras.frames[static_cast<size_t>(p.frame)].original;
+    const Eigen::Vector3d xc =
+        r.trajectory.world_from_cam[static_cast<size_t>(p.frame)].inverse().topLeftCorner<3, 4>() *
+        p.position.cast<double>().homogeneous();
+    p.u = static_cast<float>(k.fx * xc.x() / xc.z() + k.cx);
+    p.v = static_cast<float>(k.fy * xc.y() / xc.z() + k.cy);
     r.cloud.push_back(p);
   }
   WritePly(r.run / "points.ply", r.cloud);
@@ -140,6 +149,62 @@ TEST(RunExport, ColmapModelHoldsThePosesOfTheTrajectoryAndTheIntrinsicsInColmapP
   EXPECT_NEAR(cam.params[1] * x.y() / x.z() + cam.params[3], kTrue.fy * xc.y() / xc.z() + kTrue.cy + 0.5, 1e-9);
 }
 
+// points.ply's sources become tracks: one observation per exported image, at the recorded pixel
+// in COLMAP's convention, with the reprojection error through the exported camera.
+TEST(RunExport, TracksObserveEachPointWhereTheRunSawIt) {
+  const FakeRun r = MakeRun("export_tracks");
+  ExportOptions o = Options(r, ExportFormat::kColmap, "colmap");
+  o.per_frame_cameras = true;
+  ExportSummary s = ExportRun(o);
+  EXPECT_EQ(s.observations, 500);
+  EXPECT_LT(s.mean_reprojection_error, 1e-3);  // the per-frame cameras are the ones that saw them
+  ColmapModel m = ReadColmapBinary(r.dir / "colmap" / "sparse" / "0");
+  for (uint32_t id = 1; id <= 3; ++id) {
+    const ColmapImage& im = m.images.at(id);  // rows 0, 1, 2
+    EXPECT_EQ(im.points2d.size(), id == 1 ? 167u : 167u - (id == 3));
+    for (size_t k = 0; k < im.points2d.size(); ++k) {
+      const ColmapPoint3D& p = m.points.at(static_cast<uint64_t>(im.point3d_ids[k]));
+      const ColoredPoint& c = r.cloud[p.id - 1];
+      EXPECT_EQ(c.frame, static_cast<int32_t>(id - 1));
+      EXPECT_NEAR(im.points2d[k].x(), c.u + 0.5, 1e-4);
+      EXPECT_NEAR(im.points2d[k].y(), c.v + 0.5, 1e-4);
+      ASSERT_EQ(p.track.size(), 1u);
+      EXPECT_EQ(p.track[0].image_id, id);
+      EXPECT_EQ(p.track[0].point2d_idx, k);
+      EXPECT_LT(p.error, 1e-3);
+    }
+  }
+  EXPECT_TRUE(m.images.at(4).points2d.empty());
+  // Keyframes only (rows 0, 2, 5): row 1's points keep no track (error -1).
+  o.keyframes_only = true;
+  o.out = r.dir / "colmap_kf";
+  s = ExportRun(o);
+  EXPECT_EQ(s.observations, 167 + 166);
+  m = ReadColmapText(r.dir / "colmap_kf" / "sparse" / "0");
+  EXPECT_TRUE(m.points.at(2).track.empty());  // cloud[1], row 1
+  EXPECT_EQ(m.points.at(2).error, -1);
+  EXPECT_EQ(m.points.at(3).track.at(0).image_id, 2u);  // cloud[2], row 2 = the second keyframe
+  // The shared camera (the median, kTrue) is not row 2's (fx + 2): an honest, non-zero error.
+  o.keyframes_only = false;
+  o.per_frame_cameras = false;
+  o.out = r.dir / "colmap_shared";
+  s = ExportRun(o);
+  EXPECT_GT(s.mean_reprojection_error, 1e-3);
+  EXPECT_LT(s.mean_reprojection_error, 2.0);
+  // Voxels of 100 around a cloud in [-1, 1]^3: one point per octant, each seen once by each of
+  // rows 0, 1, 2 (the first of its points there).
+  o.voxel_size = 100;
+  o.out = r.dir / "colmap_voxel";
+  s = ExportRun(o);
+  EXPECT_EQ(s.points, 8);
+  EXPECT_EQ(s.observations, 24);
+  m = ReadColmapBinary(r.dir / "colmap_voxel" / "sparse" / "0");
+  for (const auto& [id, p] : m.points) {
+    ASSERT_EQ(p.track.size(), 3u);
+    EXPECT_GT(p.error, 5.0);  // an octant's mean is not where its first points were seen
+  }
+}
+
 TEST(RunExport, DebianColmapAcceptsTheExportAndItsConversionReadsBackEqual) {
   int rc = 0;
   if (!testing::HaveColmap()) GTEST_SKIP() << "colmap is not installed (scripts/install-deps.sh installs Debian's colmap)";
@@ -153,6 +218,8 @@ TEST(RunExport, DebianColmapAcceptsTheExportAndItsConversionReadsBackEqual) {
   EXPECT_NE(out.find("Cameras: 6"), std::string::npos) << out;
   EXPECT_NE(out.find("Registered images: 6"), std::string::npos) << out;
   EXPECT_NE(out.find("Points: 500"), std::string::npos) << out;
+  EXPECT_NE(out.find("Observations: 500"), std::string::npos) << out;
+  EXPECT_NE(out.find("Mean track length: 1"), std::string::npos) << out;
   std::filesystem::create_directories(r.dir / "converted");
   out = testing::RunColmap("model_converter --input_path " + sparse.string() + " --output_path " +
                        (r.dir / "converted").string() + " --output_type BIN",
@@ -167,7 +234,16 @@ TEST(RunExport, DebianColmapAcceptsTheExportAndItsConversionReadsBackEqual) {
     EXPECT_EQ(theirs.cameras.at(im.camera_id).params, ours.cameras.at(im.camera_id).params);
   }
   ASSERT_EQ(theirs.points.size(), ours.points.size());
-  for (const auto& [id, p] : ours.points) EXPECT_EQ(theirs.points.at(id).xyz, p.xyz);
+  for (const auto& [id, p] : ours.points) {
+    EXPECT_EQ(theirs.points.at(id).xyz, p.xyz);
+    ASSERT_EQ(theirs.points.at(id).track.size(), p.track.size());
+    EXPECT_EQ(theirs.points.at(id).track[0].image_id, p.track[0].image_id);
+    EXPECT_EQ(theirs.points.at(id).track[0].point2d_idx, p.track[0].point2d_idx);
+  }
+  for (const auto& [id, im] : ours.images) {
+    EXPECT_EQ(theirs.images.at(id).points2d, im.points2d);
+    EXPECT_EQ(theirs.images.at(id).point3d_ids, im.point3d_ids);
+  }
 }
 
 // nerfstudio's ray for pixel (i, j): origin c2w[:3, 3], direction c2w[:3, :3] ((i + 0.5 - cx) / fx,
@@ -231,6 +307,34 @@ std::string ErrorOf(const ExportOptions& o) {
     return e.what();
   }
   return "no error";
+}
+
+// Frames of two sizes (a run of such a folder): one shared camera cannot describe them, in
+// either format; per-frame cameras can.
+TEST(RunExport, FramesOfTwoSizesNeedPerFrameCameras) {
+  const FakeRun r = MakeRun("export_sizes");
+  RunCameras cameras = ReadRunCameras(r.run / "cameras.json");
+  cameras.frames[3].width = 160;
+  cameras.frames[3].height = 120;
+  WriteRunCameras(r.run / "cameras.json", cameras);
+  RgbImage half;
+  half.width = 160;
+  half.height = 120;
+  half.pixels.assign(160 * 120 * 3, 0);
+  WriteImageRgb(r.frames / cameras.frames[3].name, half);
+  for (const ExportFormat format : {ExportFormat::kColmap, ExportFormat::kNerfstudio}) {
+    ExportOptions o = Options(r, format, ToString(format));
+    const std::string e = ErrorOf(o);
+    EXPECT_NE(e.find("frame_6.png: 160x120 differs from the first frame's 320x240 (use per-frame cameras)"),
+              std::string::npos)
+        << e;
+    EXPECT_FALSE(std::filesystem::exists(o.out));
+    o.per_frame_cameras = true;
+    EXPECT_EQ(ExportRun(o).images, 6);
+  }
+  const nlohmann::json ns = nlohmann::json::parse(ReadFileToString(r.dir / "nerfstudio" / "transforms.json"));
+  EXPECT_EQ(ns["frames"][3]["w"], 160);
+  EXPECT_EQ(ns["frames"][0]["w"], 320);
 }
 
 TEST(RunExport, BadInputIsNamedAndLeavesNothingThatLooksComplete) {

@@ -8,7 +8,7 @@ scal3r_add_library(NAME io
 target_include_directories(scal3r_io PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 foreach(name trajectory_io_test association_test pickle_test safetensors_test tensor_view_test npy_test model_metadata_test
-    camera_intrinsics_test colmap_model_test)
+    camera_intrinsics_test colmap_model_test ply_writer_test)
   scal3r_add_test(MODULE io NAME ${name} SRCS ${name}.cc DEPS scal3r::io)
 endforeach()
 # Against ../shared/fixtures/checkpoints (or $SCAL3R_CHECKPOINT_FIXTURE).

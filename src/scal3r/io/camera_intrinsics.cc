@@ -58,22 +58,45 @@ PinholeIntrinsics EstimateIntrinsicsFromPoints(const float* points_xyz, int widt
   return k;
 }
 
-PinholeIntrinsics NetworkToOriginalIntrinsics(const PinholeIntrinsics& network, const PreprocessedImage& pre,
-                                              int original_width, int original_height) {
+namespace {
+
+// The network input -> original frame map per axis, original = scale * network + offset (OpenCV
+// pixels): through the pixel corners (OpenCV + 0.5), network -> crop box (a crop, or a crop then
+// a resize) -> resized frame -> original frame.
+struct NetworkToOriginalMap {
+  Eigen::Vector2d scale, offset;
+};
+
+NetworkToOriginalMap MapOfPreprocessing(const PreprocessedImage& pre, int original_width, int original_height) {
   SCAL3R_THROW_CHECK(pre.image.width > 0 && pre.resized_width > 0 && original_width > 0 && original_height > 0)
       << "intrinsics rescale without the preprocessing's sizes";
-  // Pixel corners (OpenCV + 0.5): network -> crop box (a crop, or a crop then a resize) ->
-  // resized frame -> original frame.
   const double box_x = static_cast<double>(pre.crop_right - pre.crop_left) / pre.image.width;
   const double box_y = static_cast<double>(pre.crop_bottom - pre.crop_top) / pre.image.height;
   const double res_x = static_cast<double>(original_width) / pre.resized_width;
   const double res_y = static_cast<double>(original_height) / pre.resized_height;
+  NetworkToOriginalMap m;
+  m.scale = {box_x * res_x, box_y * res_y};
+  m.offset = {(0.5 * box_x + pre.crop_left) * res_x - 0.5, (0.5 * box_y + pre.crop_top) * res_y - 0.5};
+  return m;
+}
+
+}  // namespace
+
+PinholeIntrinsics NetworkToOriginalIntrinsics(const PinholeIntrinsics& network, const PreprocessedImage& pre,
+                                              int original_width, int original_height) {
+  const NetworkToOriginalMap m = MapOfPreprocessing(pre, original_width, original_height);
   PinholeIntrinsics k;
-  k.fx = network.fx * box_x * res_x;
-  k.fy = network.fy * box_y * res_y;
-  k.cx = ((network.cx + 0.5) * box_x + pre.crop_left) * res_x - 0.5;
-  k.cy = ((network.cy + 0.5) * box_y + pre.crop_top) * res_y - 0.5;
+  k.fx = network.fx * m.scale.x();
+  k.fy = network.fy * m.scale.y();
+  k.cx = network.cx * m.scale.x() + m.offset.x();
+  k.cy = network.cy * m.scale.y() + m.offset.y();
   return k;
+}
+
+Eigen::Vector2d NetworkToOriginalPixel(const Eigen::Vector2d& network, const PreprocessedImage& pre,
+                                       int original_width, int original_height) {
+  const NetworkToOriginalMap m = MapOfPreprocessing(pre, original_width, original_height);
+  return network.cwiseProduct(m.scale) + m.offset;
 }
 
 CameraCalibration ReadCameraCalibration(const std::filesystem::path& path) {

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "scal3r/io/image_preprocess.h"
 
 namespace scal3r {
@@ -37,6 +39,9 @@ PinholeIntrinsics EstimateIntrinsicsFromPoints(const float* points_xyz, int widt
 // original_width x original_height that `pre` was made from (its resize and crop undone).
 PinholeIntrinsics NetworkToOriginalIntrinsics(const PinholeIntrinsics& network, const PreprocessedImage& pre,
                                               int original_width, int original_height);
+// A pixel (OpenCV: the top-left pixel's centre is (0, 0)) of the network input mapped the same way.
+Eigen::Vector2d NetworkToOriginalPixel(const Eigen::Vector2d& network, const PreprocessedImage& pre,
+                                       int original_width, int original_height);
 
 // A calibration file (MASt3R-SLAM's layout):
 //   width: 640

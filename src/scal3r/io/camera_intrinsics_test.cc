@@ -119,6 +119,10 @@ TEST(CameraIntrinsics, NetworkIntrinsicsMapBackToTheOriginalFrameThroughResizeAn
       const double tol = 0.1 * W / pre.image.width * (pre.crop_right - pre.crop_left) / pre.resized_width;
       EXPECT_NEAR(k.fx * ray_x + k.cx, x0, tol) << name << " dot at " << x0 << ", " << y0;
       EXPECT_NEAR(k.fy * ray_y + k.cy, y0, tol) << name << " dot at " << x0 << ", " << y0;
+      // The dot's network pixel maps to where it was drawn (what points.ply records).
+      const Eigen::Vector2d at = NetworkToOriginalPixel(dot, pre, W, H);
+      EXPECT_NEAR(at.x(), x0, tol) << name;
+      EXPECT_NEAR(at.y(), y0, tol) << name;
     }
   }
 }

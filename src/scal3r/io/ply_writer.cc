@@ -1,5 +1,6 @@
 #include "scal3r/io/ply_writer.h"
 
+#include <algorithm>
 #include <cstring>
 #include <string>
 
@@ -9,16 +10,24 @@
 namespace scal3r {
 
 void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>& points) {
+  const bool sources = std::any_of(points.begin(), points.end(), [](const ColoredPoint& p) { return p.frame >= 0; });
   WriteFileAtomically(path, [&](std::ostream& out) {
     const std::string header = "ply\nformat binary_little_endian 1.0\ncomment written by scal3r\nelement vertex " +
                                std::to_string(points.size()) +
                                "\nproperty float x\nproperty float y\nproperty float z\n"
-                               "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+                               "property uchar red\nproperty uchar green\nproperty uchar blue\n" +
+                               (sources ? "property int frame\nproperty float u\nproperty float v\n" : "") +
+                               "end_header\n";
     out.write(header.data(), static_cast<std::streamsize>(header.size()));
     for (const ColoredPoint& p : points) {
       out.write(reinterpret_cast<const char*>(p.position.data()), 3 * sizeof(float));  // x86: little endian
       const uint8_t rgb[3] = {p.r, p.g, p.b};
       out.write(reinterpret_cast<const char*>(rgb), 3);
+      if (sources) {
+        out.write(reinterpret_cast<const char*>(&p.frame), sizeof(int32_t));
+        out.write(reinterpret_cast<const char*>(&p.u), sizeof(float));
+        out.write(reinterpret_cast<const char*>(&p.v), sizeof(float));
+      }
     }
   });
 }
@@ -50,17 +59,26 @@ std::vector<ColoredPoint> ReadPly(const std::filesystem::path& path) {
     }
   }
   const std::vector<std::string> expected = {"float x", "float y", "float z", "uchar red", "uchar green", "uchar blue"};
-  SCAL3R_THROW_CHECK(count >= 0 && properties == expected)
-      << path.string() << ": expected vertices with float x, y, z and uchar red, green, blue";
-  SCAL3R_THROW_CHECK(data.size() - body == static_cast<size_t>(count) * 15)
+  std::vector<std::string> with_sources = expected;
+  with_sources.insert(with_sources.end(), {"int frame", "float u", "float v"});
+  const bool sources = properties == with_sources;
+  SCAL3R_THROW_CHECK(count >= 0 && (properties == expected || sources))
+      << path.string() << ": expected vertices with float x, y, z, uchar red, green, blue (and int frame, float u, v)";
+  const size_t stride = sources ? 27 : 15;
+  SCAL3R_THROW_CHECK(data.size() - body == static_cast<size_t>(count) * stride)
       << path.string() << ": " << data.size() - body << " bytes of vertex data for " << count << " vertices";
   std::vector<ColoredPoint> points(static_cast<size_t>(count));
   for (size_t i = 0; i < points.size(); ++i) {
-    const char* p = data.data() + body + 15 * i;
+    const char* p = data.data() + body + stride * i;
     std::memcpy(points[i].position.data(), p, 12);
     points[i].r = static_cast<uint8_t>(p[12]);
     points[i].g = static_cast<uint8_t>(p[13]);
     points[i].b = static_cast<uint8_t>(p[14]);
+    if (sources) {
+      std::memcpy(&points[i].frame, p + 15, 4);
+      std::memcpy(&points[i].u, p + 19, 4);
+      std::memcpy(&points[i].v, p + 23, 4);
+    }
   }
   return points;
 }

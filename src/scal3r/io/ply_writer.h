@@ -1,5 +1,6 @@
 // Binary little-endian PLY point clouds: "x y z" float32 and "red green blue" uint8 per vertex,
-// which every standard viewer opens; and the reader of that layout.
+// which every standard viewer opens, optionally followed by where each point was seen ("frame"
+// int32, "u v" float32: viewers ignore them); and the reader of those layouts.
 #pragma once
 
 #include <cstdint>
@@ -13,12 +14,19 @@ namespace scal3r {
 struct ColoredPoint {
   Eigen::Vector3f position;
   uint8_t r = 0, g = 0, b = 0;
+  // Where the point was seen, when known: the row of the run's trajectory.tum / cameras.json
+  // whose frame it came from (-1: unknown) and its pixel in that original frame (OpenCV pixels:
+  // the top-left pixel's centre is (0, 0)).
+  int32_t frame = -1;
+  float u = 0.0f, v = 0.0f;
 };
 
-// Replaces `path` atomically. Throws scal3r::Error naming the path on failure.
+// Replaces `path` atomically; the source properties are written when any point has frame >= 0.
+// Throws scal3r::Error naming the path on failure.
 void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>& points);
 
-// Reads what WritePly writes (binary little-endian; float x, y, z then uchar red, green, blue).
+// Reads what WritePly writes (binary little-endian; float x, y, z, uchar red, green, blue, and
+// optionally int frame, float u, float v).
 // Throws scal3r::Error naming the path for another layout, a bad header or a truncated file.
 std::vector<ColoredPoint> ReadPly(const std::filesystem::path& path);
 

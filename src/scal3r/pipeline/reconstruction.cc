@@ -32,8 +32,10 @@ namespace {
 
 struct KeyframePoints {
   frame_t view = 0;
+  int32_t row = -1;                     // its row of trajectory.tum / cameras.json
   std::vector<Eigen::Vector3f> points;  // camera frame
   std::vector<std::array<uint8_t, 3>> colors;
+  std::vector<Eigen::Vector2f> pixels;  // where each was seen, in the original frame (OpenCV pixels)
 };
 
 }  // namespace
@@ -298,6 +300,8 @@ class RunOutputWriter {
     if (r.keyframe.is_keyframe) {
       KeyframePoints kp;
       kp.view = r.view;
+      // An overlap view repeats the frame of the row just written.
+      kp.row = static_cast<int32_t>(cameras_.frames.size()) - (overlap ? 1 : 0);
       const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
       const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
       const float* P = pts.data_ptr<float>();
@@ -308,6 +312,8 @@ class RunOutputWriter {
           if (!(C[i] > o_.point_confidence)) continue;
           kp.points.emplace_back(P[3 * i], P[3 * i + 1], P[3 * i + 2]);
           kp.colors.push_back({in.pre.image.at(x, y, 0), in.pre.image.at(x, y, 1), in.pre.image.at(x, y, 2)});
+          kp.pixels.push_back(
+              NetworkToOriginalPixel(Eigen::Vector2d(x, y), in.pre, frame.image.width, frame.image.height).cast<float>());
         }
       }
       clouds_.push_back(std::move(kp));
@@ -378,6 +384,9 @@ class RunOutputWriter {
         p.r = kp.colors[i][0];
         p.g = kp.colors[i][1];
         p.b = kp.colors[i][2];
+        p.frame = kp.row;
+        p.u = kp.pixels[i].x();
+        p.v = kp.pixels[i].y();
         cloud.push_back(p);
       }
     }
