@@ -158,6 +158,9 @@ int RunBench(int argc, char** argv) {
                       "several is a warm-up)");
   forward->add_option("--height", forward_options.height, "Frame height (multiple of the patch size: 16, STream3R 14)");
   forward->add_option("--width", forward_options.width, "Frame width (multiple of the patch size)");
+  forward->add_option("--precision", forward_options.precisions,
+                      "Comma-separated: fp32, bf16 (oneDNN on the CPU), fp16 (CUDA); e.g. fp32,bf16 side by side")
+      ->capture_default_str();
   forward->add_option("--threads", forward_options.threads, "Intra-op threads (default: all cores)")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();

@@ -1,6 +1,7 @@
 // scal3r bench forward: per-frame time of encoder, decoder and heads of the CUT3R / Scal3R model
 // with random weights, for the tiny, 224-linear and 512-DPT configurations, next to the sgemm
 // GFLOP/s measured in the same process (the yardstick to compare machines and builds).
+#include <algorithm>
 #include <cstdio>
 #include <string>
 #include <thread>
@@ -12,6 +13,7 @@
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/nn/cut3r_model.h"
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/precision.h"
 #include "scal3r/nn/stream3r_stream.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
@@ -57,10 +59,11 @@ const std::vector<BenchConfig>& Configs() {
   return configs;
 }
 
-double SgemmGflops(const torch::Device& device) {
+// GEMM 1024^3 throughput in `dtype` (float32: OpenBLAS on the CPU; bfloat16: oneDNN).
+double GemmGflops(const torch::Device& device, torch::ScalarType dtype = torch::kFloat32) {
   const int64_t n = 1024;
-  const torch::Tensor a = torch::randn({n, n}, torch::TensorOptions().device(device));
-  const torch::Tensor b = torch::randn({n, n}, torch::TensorOptions().device(device));
+  const torch::Tensor a = torch::randn({n, n}, torch::TensorOptions().device(device)).to(dtype);
+  const torch::Tensor b = torch::randn({n, n}, torch::TensorOptions().device(device)).to(dtype);
   torch::Tensor c = torch::mm(a, b);  // warm-up
   const int reps = 10;
   Timer timer;
@@ -191,22 +194,38 @@ void Cut3rBenchModel(const std::string& name, std::string* model_string, int64_t
 int BenchForward(const BenchForwardOptions& options) {
   const torch::Device device(options.device);
   torch::set_num_threads(options.threads);
-  const double gflops = SgemmGflops(device);
+  const double gflops = GemmGflops(device);
   if (options.backbone == "stream3r") {
+    SCAL3R_THROW_CHECK(options.precisions == "fp32")
+        << "--precision " << options.precisions << ": the STream3R backbone runs in fp32 only so far";
     std::printf("scal3r bench forward --backbone stream3r: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
                 options.device.c_str(), options.threads, gflops);
     return BenchForwardStream3r(options, device, gflops);
   }
   SCAL3R_THROW_CHECK(options.backbone == "cut3r") << "unknown backbone '" << options.backbone << "'";
-  std::printf("scal3r bench forward: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
-              options.device.c_str(), options.threads, gflops);
-  std::printf("%-11s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params",
+  std::vector<nn::Precision> precisions;
+  for (const std::string& p : SplitString(options.precisions, ',')) {
+    precisions.push_back(nn::PrecisionFromString(p));
+    nn::CheckPrecision(precisions.back(), device);
+  }
+  SCAL3R_THROW_CHECK(!precisions.empty()) << "--precision: none given";
+  // float32 first, so that the others are compared with it.
+  std::stable_sort(precisions.begin(), precisions.end(),
+                   [](nn::Precision a, nn::Precision b) { return a == nn::Precision::kFp32 && b != a; });
+  const bool lower = std::any_of(precisions.begin(), precisions.end(), [](nn::Precision p) { return p != nn::Precision::kFp32; });
+  const double bf16_gflops = lower && !device.is_cuda() ? GemmGflops(device, torch::kBFloat16) : 0.0;
+  std::printf("scal3r bench forward: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s", options.device.c_str(),
+              options.threads, gflops);
+  if (bf16_gflops > 0) std::printf(", bf16 gemm 1024^3 %.1f GFLOP/s", bf16_gflops);
+  std::printf("\n");
+  std::printf("%-16s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params",
               "build_s", "encoder_ms", "decoder_ms", "heads_ms", "total_ms", "frames/s",
               "GFLOP/s*s", "peak_MiB");
   nlohmann::ordered_json json;
   json["device"] = options.device;
   json["threads"] = options.threads;
   json["sgemm_gflops"] = gflops;
+  if (bf16_gflops > 0) json["bf16_gemm_gflops"] = bf16_gflops;
   const std::vector<std::string> wanted = SplitString(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs, ',');
   for (const std::string& name : wanted) {
     const BenchConfig* config = nullptr;
@@ -235,62 +254,90 @@ int BenchForward(const BenchForwardOptions& options) {
     int64_t params = 0;
     for (const auto& p : model->parameters()) params += p.numel();
 
-    nn::Cut3rStream stream(model);
     const torch::Tensor image =
         torch::rand({1, 3, height, width}, torch::TensorOptions().device(device)) * 2 - 1;
-    std::vector<torch::Tensor> tokens;
-    nn::Cut3rTimings sum;
-    int timed = 0;
-    Timer total_timer;
-    double total_s = 0.0;
-    for (int f = 0; f < frames; ++f) {
-      // Up to 4 references, the most recent first, as Scal3R queries them.
-      std::vector<torch::Tensor> refs;
-      if (model_config.relative_pose) {
-        for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
-      }
-      nn::Cut3rTimings t;
-      Timer frame_timer;
-      {
-        c10::InferenceMode guard;
-        const nn::Cut3rFrameOutput out = model->ForwardFrame(image, stream.state(), stream.memory(),
-                                                             f == 0, refs, false, &t);
-        tokens.push_back(out.camera_token);
-        (void)out.head.pts3d_in_self_view.sum().item<float>();  // wait for the device
-      }
-      const double frame_s = frame_timer.ElapsedSeconds();
-      // The first frame is a warm-up when there are several.
-      if (frames == 1 || f > 0) {
-        sum.encoder_s += t.encoder_s;
-        sum.decoder_s += t.decoder_s;
-        sum.head_s += t.head_s;
-        total_s += frame_s;
-        ++timed;
-      }
-    }
-    (void)total_timer;
-    const double n = static_cast<double>(timed);
-    const double per_frame_s = total_s / n;
-    const double peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
-    char frame[32];
-    std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height),
-                  static_cast<long long>(width));
-    std::printf("%-11s %9s %7.1fM %7.1f %10.1f %10.1f %10.1f %10.1f %9.3f %9.1f %9.0f\n",
-                name.c_str(), frame, static_cast<double>(params) / 1e6, build_s,
-                1e3 * sum.encoder_s / n, 1e3 * sum.decoder_s / n, 1e3 * sum.head_s / n,
-                1e3 * per_frame_s, 1.0 / per_frame_s, gflops * per_frame_s, peak_mib);
     nlohmann::ordered_json entry;
     entry["frame_hw"] = {height, width};
     entry["params"] = params;
-    entry["frames_timed"] = timed;
     entry["build_s"] = build_s;
-    entry["encoder_ms"] = 1e3 * sum.encoder_s / n;
-    entry["decoder_ms"] = 1e3 * sum.decoder_s / n;
-    entry["heads_ms"] = 1e3 * sum.head_s / n;
-    entry["frame_ms"] = 1e3 * per_frame_s;
-    entry["frames_per_s"] = 1.0 / per_frame_s;
-    entry["frame_cost_in_sgemm_gflop"] = gflops * per_frame_s;
-    entry["peak_rss_mib"] = peak_mib;
+    torch::Tensor fp32_points;
+    for (const nn::Precision precision : precisions) {
+      // The same work per precision: a fresh state, up to 4 references, the most recent first,
+      // as Scal3R queries them; the first frame is a warm-up when there are several.
+      nn::Cut3rStream stream(model);
+      std::vector<torch::Tensor> tokens;
+      nn::Cut3rTimings sum;
+      int timed = 0;
+      double total_s = 0.0;
+      torch::Tensor first_points;
+      for (int f = 0; f < frames; ++f) {
+        std::vector<torch::Tensor> refs;
+        if (model_config.relative_pose) {
+          for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
+        }
+        nn::Cut3rTimings t;
+        Timer frame_timer;
+        {
+          c10::InferenceMode guard;
+          const nn::AutocastScope autocast(precision, device);
+          const nn::Cut3rFrameOutput out = model->ForwardFrame(image, stream.state(), stream.memory(),
+                                                               f == 0, refs, false, &t);
+          tokens.push_back(out.camera_token);
+          const torch::Tensor points = out.head.pts3d_in_self_view.to(torch::kFloat32);
+          (void)points.sum().item<float>();  // wait for the device
+          if (f == 0) first_points = points;
+        }
+        const double frame_s = frame_timer.ElapsedSeconds();
+        if (frames == 1 || f > 0) {
+          sum.encoder_s += t.encoder_s;
+          sum.decoder_s += t.decoder_s;
+          sum.head_s += t.head_s;
+          total_s += frame_s;
+          ++timed;
+        }
+      }
+      const double n = static_cast<double>(timed);
+      const double per_frame_s = total_s / n;
+      const double peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
+      // The first frame's self point map against float32's (same image, fresh state).
+      double rel_median = 0, rel_max = 0;
+      if (precision == nn::Precision::kFp32) {
+        fp32_points = first_points;
+      } else if (fp32_points.defined()) {
+        const torch::Tensor rel = ((first_points - fp32_points).norm(2, -1) / fp32_points.norm(2, -1).clamp_min(1e-12))
+                                      .flatten();
+        rel_median = rel.median().item<double>();
+        rel_max = rel.max().item<double>();
+      }
+      char frame[32];
+      std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height),
+                    static_cast<long long>(width));
+      const std::string label = name + (precisions.size() > 1 ? std::string("/") + nn::ToString(precision) : "");
+      std::printf("%-16s %9s %7.1fM %7.1f %10.1f %10.1f %10.1f %10.1f %9.3f %9.1f %9.0f", label.c_str(), frame,
+                  static_cast<double>(params) / 1e6, build_s, 1e3 * sum.encoder_s / n, 1e3 * sum.decoder_s / n,
+                  1e3 * sum.head_s / n, 1e3 * per_frame_s, 1.0 / per_frame_s, gflops * per_frame_s, peak_mib);
+      if (precision != nn::Precision::kFp32 && fp32_points.defined()) {
+        std::printf("  pts vs fp32: median %.2e max %.2e", rel_median, rel_max);
+      }
+      std::printf("\n");
+      nlohmann::ordered_json e;
+      e["frames_timed"] = timed;
+      e["encoder_ms"] = 1e3 * sum.encoder_s / n;
+      e["decoder_ms"] = 1e3 * sum.decoder_s / n;
+      e["heads_ms"] = 1e3 * sum.head_s / n;
+      e["frame_ms"] = 1e3 * per_frame_s;
+      e["frame_s"] = per_frame_s;
+      e["frames_per_s"] = 1.0 / per_frame_s;
+      e["frame_cost_in_sgemm_gflop"] = gflops * per_frame_s;
+      e["peak_rss_mib"] = peak_mib;
+      if (precision != nn::Precision::kFp32 && fp32_points.defined()) {
+        e["points_rel_diff_vs_fp32"] = {{"median", rel_median}, {"max", rel_max}};
+      }
+      if (precisions.size() == 1) {
+        for (const auto& item : e.items()) entry[item.key()] = item.value();
+      }
+      entry["precision"][nn::ToString(precision)] = e;
+    }
     json["configs"][name] = entry;
   }
   std::printf("(GFLOP/s*s: one frame's time expressed as sgemm work, comparable across machines; "

@@ -14,6 +14,9 @@ struct BenchForwardOptions {
   int64_t width = 0;
   int threads = 1;
   std::string device = "cpu";
+  // Comma-separated fp32, bf16, fp16 (CUDA): each configuration runs in each, float32 first, and
+  // the others' first point map is compared with float32's (CUT3R).
+  std::string precisions = "fp32";
   std::string json;
 };
 

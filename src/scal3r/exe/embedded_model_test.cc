@@ -6,6 +6,7 @@
 // a thumbnail baseline.
 // CI never trains; this loads the file from the source tree, and is skipped (visibly) while
 // models/ has no model.
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -17,6 +18,7 @@
 #include "scal3r/exe/cli_test_utils.h"
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/npy.h"
+#include "scal3r/io/trajectory_io.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/testing.h"
 
@@ -121,6 +123,39 @@ DepthScore RenderAndRun(const std::filesystem::path& dir, const std::string& wor
   EXPECT_EQ(cameras.at("frames").size(), static_cast<size_t>(frames));
   EXPECT_NEAR(cameras.at("sequence").at("original").at("fx").get<double>() / fx, 1.0, 0.1) << world;
   return ScoreDepth(data, run, frames);
+}
+
+// --precision bf16 (oneDNN autocast): the same run as float32 within a small fraction of the
+// trajectory's extent, the precision recorded; fp16 on the CPU is bad input.
+TEST_F(EmbeddedModelTest, Bf16RunsFollowTheFloat32Trajectory) {
+  Trajectory t[2];
+  const char* precisions[2] = {"fp32", "bf16"};
+  for (int p = 0; p < 2; ++p) {
+    const auto out = dir_ / precisions[p];
+    const auto r = testing::RunScal3r({"run", "--input", "synth:indoor?seed=2001&frames=12&fps=10", "--out",
+                                       out.string(), "--precision", precisions[p], "--sync-global-solves",
+                                       "--threads", "2"},
+                                      dir_);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_EQ(nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"]["precision"], precisions[p]);
+    t[p] = ReadTumTrajectory(out / "trajectory.tum");
+  }
+  ASSERT_EQ(t[0].size(), 12u);
+  ASSERT_EQ(t[1].size(), 12u);
+  double extent = 0, worst = 0;
+  for (size_t i = 0; i < 12; ++i) {
+    const Eigen::Vector3d a = t[0].world_from_cam[i].topRightCorner<3, 1>();
+    extent = std::max(extent, a.norm());
+    worst = std::max(worst, (t[1].world_from_cam[i].topRightCorner<3, 1>() - a).norm());
+  }
+  EXPECT_GT(extent, 0.0);
+  EXPECT_GT(worst, 0.0) << "bf16 changed nothing: did it run in float32?";
+  EXPECT_LT(worst, 0.05 * extent) << worst << " vs extent " << extent;
+  const auto r = testing::RunScal3r({"run", "--input", "synth:indoor?frames=2", "--out", (dir_ / "half").string(),
+                                     "--precision", "fp16"},
+                                    dir_);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("fp16 needs a CUDA device"), std::string::npos) << r.err;
 }
 
 struct HeldOutWorld {

@@ -86,6 +86,10 @@ int RunRun(int argc, char** argv) {
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");
   app.add_flag("--report", o.report, "Also write OUT/report.html (plots and a 3-D viewer; scored against the ground "
                "truth of a synth: input)");
+  app.add_option("--precision", o.precision, "Backbone compute precision: fp32, bf16 (CPU with AVX-512 bf16: about 4x "
+                 "faster; outputs stay float32), fp16 (CUDA)")
+      ->check(CLI::IsMember({"fp32", "bf16", "fp16"}))
+      ->capture_default_str();
   app.add_option("--serve", o.serve_port, "Live view on http://127.0.0.1:PORT/ while the run goes (poses and points "
                  "pushed as frames arrive; 0: any free port, printed)")
       ->check(CLI::Range(0, 65535));

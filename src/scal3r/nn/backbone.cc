@@ -8,13 +8,22 @@ namespace nn {
 Cut3rBackbone::Cut3rBackbone(Cut3rModel model, const Cut3rStreamOptions& options)
     : model_(model), stream_(model, options) {}
 
+void Cut3rBackbone::set_precision(Precision precision) {
+  CheckPrecision(precision, model_->pose_token.device());
+  precision_ = precision;
+}
+
 BackboneFrame Cut3rBackbone::Step(const torch::Tensor& image, const std::vector<torch::Tensor>& refs, bool reset_flag) {
-  last_ = stream_.Step(image, refs, reset_flag);
+  {
+    const AutocastScope autocast(precision_, image.device());
+    last_ = stream_.Step(image, refs, reset_flag);
+  }
   BackboneFrame f;
-  f.camera_token = last_.camera_token;
-  f.relative_poses = last_.relative_poses;
-  f.points_cam = last_.head.pts3d_in_self_view;
-  f.conf_cam = last_.head.conf_self;
+  // float32 whatever the compute precision (nn/precision.h).
+  f.camera_token = last_.camera_token.to(torch::kFloat32);
+  f.relative_poses = last_.relative_poses.to(torch::kFloat32);
+  f.points_cam = last_.head.pts3d_in_self_view.to(torch::kFloat32);
+  f.conf_cam = last_.head.conf_self.to(torch::kFloat32);
   f.keyframe_points = f.points_cam;
   f.keyframe_conf = f.conf_cam;
   if (last_.head.camera_pose.defined()) {
@@ -47,6 +56,11 @@ torch::Tensor UnprojectDepth(const torch::Tensor& depth, const torch::Tensor& K)
   const torch::Tensor d = depth.select(-1, 0);
   const auto k = [&](int r, int c) { return K.select(1, r).select(1, c).reshape({-1, 1, 1}); };
   return torch::stack({(u - k(0, 2)) * d / k(0, 0), (v - k(1, 2)) * d / k(1, 1), d}, -1);
+}
+
+void Stream3rBackbone::set_precision(Precision precision) {
+  SCAL3R_THROW_CHECK(precision == Precision::kFp32)
+      << "precision " << ToString(precision) << ": the STream3R backbone runs in fp32 only so far";
 }
 
 BackboneFrame Stream3rBackbone::Step(const torch::Tensor& image, const std::vector<torch::Tensor>& refs, bool) {

@@ -13,6 +13,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/precision.h"
 #include "scal3r/nn/stream3r_stream.h"
 
 namespace scal3r {
@@ -47,6 +48,9 @@ class Backbone {
   virtual void Commit() = 0;
   virtual void Discard() = 0;
   virtual void Reset() = 0;
+  // The compute precision of Step (its outputs stay float32). Throws scal3r::Error where the
+  // backbone does not support it (STream3R: fp32 only so far).
+  virtual void set_precision(Precision precision) = 0;
 };
 
 class Cut3rBackbone : public Backbone {
@@ -60,12 +64,14 @@ class Cut3rBackbone : public Backbone {
   void Commit() override { stream_.Commit(); }
   void Discard() override { stream_.Discard(); }
   void Reset() override { stream_.Reset(); }
+  void set_precision(Precision precision) override;
   const Cut3rFrameOutput& last() const { return last_; }
 
  private:
   Cut3rModel model_;
   Cut3rStream stream_;
   Cut3rFrameOutput last_;
+  Precision precision_ = Precision::kFp32;
 };
 
 class Stream3rBackbone : public Backbone {
@@ -79,6 +85,7 @@ class Stream3rBackbone : public Backbone {
   void Commit() override { stream_.Commit(); }
   void Discard() override { stream_.Discard(); }
   void Reset() override { stream_.Reset(); }
+  void set_precision(Precision precision) override;
   const Stream3rFrameOutput& last() const { return last_; }
   const Stream3rStream& stream() const { return stream_; }
 

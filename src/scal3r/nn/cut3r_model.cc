@@ -23,7 +23,8 @@ torch::Tensor ConfExp(const torch::Tensor& c) { return 1 + torch::exp(c); }
 // [B, C, H, W] adapter output -> points, confidence (channels last).
 void PointsAndConfidence(const torch::Tensor& out, bool force_positive_z, torch::Tensor* points,
                          torch::Tensor* conf) {
-  const torch::Tensor v = out.permute({0, 2, 3, 1});
+  // The final maps in float32 (under bf16 autocast the adapters' output is bfloat16).
+  const torch::Tensor v = out.to(torch::kFloat32).permute({0, 2, 3, 1});
   torch::Tensor xyz = v.narrow(-1, 0, 3);
   if (force_positive_z) xyz = xyz * torch::sign(xyz.narrow(-1, 2, 1));
   *points = PointsExp(xyz);
@@ -31,7 +32,7 @@ void PointsAndConfidence(const torch::Tensor& out, bool force_positive_z, torch:
 }
 
 torch::Tensor RgbFromLogits(const torch::Tensor& out) {
-  const torch::Tensor v = out.permute({0, 2, 3, 1});
+  const torch::Tensor v = out.to(torch::kFloat32).permute({0, 2, 3, 1});
   return ((torch::sigmoid(v) * (1 - 2e-6) + 1e-6) - 0.5) * 2;
 }
 
@@ -241,7 +242,9 @@ HeadOutput Cut3rHeadImpl::forward(const std::vector<torch::Tensor>& hooks, const
   const torch::Tensor c = last.select(1, 0);                    // [B, D]
   const torch::Tensor t = last.narrow(1, 1, last.size(1) - 1);  // [B, N, D]
   if (pose_head) {
-    out.pose_raw7 = pose_head(c);
+    // In float32 even under autocast, as the relative-pose head.
+    c10::impl::ExcludeDispatchKeyGuard no_autocast(c10::autocast_dispatch_keyset);
+    out.pose_raw7 = pose_head(c.to(torch::kFloat32));
     out.camera_pose = CameraPoseFromRaw(out.pose_raw7);
   }
   torch::Tensor t_cross = t;

@@ -557,7 +557,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"num_init_frames", o.pipeline.keyframes.num_init_frames},
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
           {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
-          {"device", o.device}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
+          {"device", o.device}, {"precision", o.precision}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
           {"report", o.report}, {"serve_port", o.serve_port},
           {"model_string", b.model_string}};
 }
@@ -584,6 +584,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   if (o.serve_port >= 0) live = std::make_unique<LivePublisher>(o, source->size_hint());
   const torch::Device device(o.device);
   LoadRunBackbone(o, device, &b);
+  b.backbone->set_precision(nn::PrecisionFromString(o.precision));
   bool relative_pose = o.relative_pose;
   if (!b.backbone->has_relative_pose() && relative_pose) {
     spdlog::warn("{}: a {} checkpoint without relative-pose queries; using its absolute poses",

@@ -40,6 +40,9 @@ struct ReconstructionOptions {
   bool relative_pose = true;  // false: CUT3R's own absolute poses (the global-anchor baseline)
   OnlinePipelineOptions pipeline;
   std::string device = "cpu";
+  // The backbone's compute precision: fp32, bf16 (CPU: oneDNN, ~4x faster on AVX-512 bf16
+  // hardware), fp16 (CUDA); outputs and everything downstream stay float32 (nn/precision.h).
+  std::string precision = "fp32";
   bool kitti_trajectory = false;  // also write trajectory.kitti
   double point_confidence = 1.2;  // fused cloud: self points with confidence above this
   int point_subsample = 2;        // ... every n-th pixel per axis of each keyframe
