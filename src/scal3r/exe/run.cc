@@ -10,6 +10,7 @@
 
 #include "scal3r/exe/command.h"
 #include "scal3r/pipeline/reconstruction.h"
+#include "scal3r/util/interrupt.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -135,6 +136,8 @@ int RunRun(int argc, char** argv) {
     o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
                                    : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
     torch::set_num_threads(threads);
+    // Ctrl-C / SIGTERM: finish the frame and write the outputs (a second one aborts).
+    InstallInterruptHandler();
     ProgressLine progress("scal3r run");
     const ReconstructionSummary s =
         RunReconstruction(o, [&](int64_t done, int64_t total) { progress.Update(done, total); });
@@ -143,6 +146,7 @@ int RunRun(int argc, char** argv) {
                 static_cast<long long>(s.frames), static_cast<long long>(s.views), static_cast<long long>(s.keyframes),
                 static_cast<long long>(s.loops), static_cast<long long>(s.points), s.seconds,
                 static_cast<double>(s.frames) / s.seconds, o.out.string().c_str());
+    if (s.interrupted) std::printf("  interrupted: the outputs cover the %lld frames done\n", static_cast<long long>(s.frames));
     return kExitSuccess;
   });
 }

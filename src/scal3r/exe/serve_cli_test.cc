@@ -27,21 +27,51 @@
 namespace scal3r {
 namespace {
 
-// The run in the background; its stderr is polled for the live view's address.
+// The run in the background (a subshell waits for it and records its exit code); its stderr is
+// polled for the live view's address and the progress.
 struct BackgroundRun {
   pid_t pid = -1;
-  std::filesystem::path err;
+  std::filesystem::path out, err, rc;
 
   BackgroundRun(const std::vector<std::string>& args, const std::filesystem::path& dir, const std::string& name) {
+    out = dir / (name + ".out");
     err = dir / (name + ".err");
+    rc = dir / (name + ".rc");
     std::string command = testing::ShellQuote(SCAL3R_BINARY);
     for (const auto& a : args) command += " " + testing::ShellQuote(a);
     const auto pid_file = dir / (name + ".pid");
-    command += " > /dev/null 2> " + testing::ShellQuote(err.string()) + " & echo $! > " +
-               testing::ShellQuote(pid_file.string());
-    if (std::system(command.c_str()) == 0) pid = static_cast<pid_t>(std::stol(ReadFileToString(pid_file)));
+    command = "( " + command + " > " + testing::ShellQuote(out.string()) + " 2> " + testing::ShellQuote(err.string()) +
+              " & echo $! > " + testing::ShellQuote(pid_file.string()) + "; wait $!; echo $? > " +
+              testing::ShellQuote(rc.string() + ".tmp") + "; mv " + testing::ShellQuote(rc.string() + ".tmp") + " " +
+              testing::ShellQuote(rc.string()) + " ) > /dev/null 2>&1 &";
+    if (std::system(command.c_str()) != 0) return;
+    for (int i = 0; i < 100 && !std::filesystem::exists(pid_file); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const std::string text = std::filesystem::exists(pid_file) ? ReadFileToString(pid_file) : std::string();
+    if (!text.empty()) pid = static_cast<pid_t>(std::stol(text));
   }
   ~BackgroundRun() { Kill(); }
+
+  // Whether stderr came to hold `text` within `timeout_s` (false once the run ended without it).
+  bool WaitFor(const std::string& text, double timeout_s) const {
+    for (auto start = std::chrono::steady_clock::now();
+         std::chrono::steady_clock::now() - start < std::chrono::duration<double>(timeout_s);) {
+      if (std::filesystem::exists(err) && ReadFileToString(err).find(text) != std::string::npos) return true;
+      if (!Alive()) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return false;
+  }
+  // The exit code once the run ended (within `timeout_s`), else -1.
+  int ExitCode(double timeout_s) const {
+    for (auto start = std::chrono::steady_clock::now();
+         std::chrono::steady_clock::now() - start < std::chrono::duration<double>(timeout_s);) {
+      if (std::filesystem::exists(rc)) return std::stoi(ReadFileToString(rc));
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    return -1;
+  }
 
   // The port from "live view: http://127.0.0.1:PORT/", waiting up to `timeout_s`.
   int Port(double timeout_s) const {
@@ -137,6 +167,35 @@ TEST(ServeCli, TheLiveViewStreamsTheRunAndItsFinalPoses) {
   // A port out of range is bad input.
   const testing::CliResult bad = testing::RunScal3r({"run", "--input", "synth:indoor", "--serve", "70000"}, dir);
   EXPECT_EQ(bad.exit_code, 2) << bad.err;
+}
+
+// SIGTERM (as Ctrl-C's SIGINT) in the middle of a long run: it finishes the frame, writes every
+// output for the frames done and exits 0; run.json says so.
+TEST(ServeCli, ASignalEndsTheRunWithCompleteOutputs) {
+  const auto dir = testing::MakeTempDir("serve_cli_signal");
+  const auto out = dir / "run";
+  BackgroundRun run({"run", "--input", "synth:indoor?seed=9&frames=5000&size=96x64", "--out", out.string(),
+                     "--threads", "1"},
+                    dir, "long");
+  ASSERT_GT(run.pid, 0);
+  ASSERT_TRUE(run.WaitFor("[scal3r run] 5/5000", 120)) << ReadFileToString(run.err);
+  ASSERT_EQ(kill(run.pid, SIGTERM), 0);
+  ASSERT_EQ(run.ExitCode(120), 0) << ReadFileToString(run.err);
+  const std::string err = ReadFileToString(run.err);
+  EXPECT_NE(err.find("interrupted: stopping after frame"), std::string::npos) << err;
+  EXPECT_NE(ReadFileToString(run.out).find("interrupted: the outputs cover the"), std::string::npos);
+  const nlohmann::json report = nlohmann::json::parse(ReadFileToString(out / "run.json"));
+  EXPECT_TRUE(report["summary"]["interrupted"].get<bool>());
+  const int frames = report["summary"]["frames"].get<int>();
+  EXPECT_GE(frames, 5);
+  EXPECT_LT(frames, 5000);
+  const Trajectory t = ReadTumTrajectory(out / "trajectory.tum");
+  EXPECT_EQ(t.size(), static_cast<size_t>(frames));
+  EXPECT_EQ(nlohmann::json::parse(ReadFileToString(out / "cameras.json"))["frames"].size(),
+            static_cast<size_t>(frames));
+  const std::string ply = ReadFileToString(out / "points.ply");
+  const size_t body = ply.find("end_header\n") + 11;
+  EXPECT_EQ(ply.size() - body, std::stoul(ply.substr(ply.find("element vertex ") + 15)) * 27);
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
 #include "scal3r/nn/dpt_head.h"
 
+#include <ATen/autocast_mode.h>
+
 namespace scal3r {
 namespace nn {
 namespace {
@@ -96,6 +98,8 @@ torch::Tensor DptAdapterImpl::forward(const std::vector<torch::Tensor>& hooks, i
   for (size_t i = 0; i < 4; ++i) {
     const torch::Tensor& tokens = hooks[i];  // [B, N, C]
     torch::Tensor grid = tokens.transpose(1, 2).reshape({tokens.size(0), tokens.size(2), gh, gw});
+    // Under CPU autocast the convolutions are oneDNN's, whose native layout is channels-last.
+    if (at::autocast::is_cpu_enabled()) grid = grid.contiguous(at::MemoryFormat::ChannelsLast);
     grid = act_postprocess[i]->as<torch::nn::Sequential>()->forward(grid);
     layers.push_back(rn[i](grid));
   }

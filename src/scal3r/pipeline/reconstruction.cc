@@ -23,6 +23,7 @@
 #include "scal3r/report/live_view.h"
 #include "scal3r/report/run_report.h"
 #include "scal3r/util/file_util.h"
+#include "scal3r/util/interrupt.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
 #include "scal3r/util/string_util.h"
@@ -404,6 +405,7 @@ class RunOutputWriter {
                          {"loops", summary->loops}, {"points", summary->points}, {"seconds", summary->seconds},
                          {"fps", static_cast<double>(summary->frames) / summary->seconds},
                          {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
+                         {"interrupted", summary->interrupted},
                          {"frame_hw", frame_hw}};
     report["frames"] = timings_;
     WriteFileAtomically(o_.out / "run.json", report.dump(2) + "\n");
@@ -504,14 +506,15 @@ class LivePublisher {
               const ReconstructionSummary& summary, bool report_written) {
     Publish(poses, keyframes);
     const nlohmann::json s = {{"frames", summary.frames}, {"views", summary.views}, {"keyframes", summary.keyframes},
-                              {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds}};
+                              {"loops", summary.loops}, {"points", summary.points}, {"seconds", summary.seconds},
+                              {"interrupted", summary.interrupted}};
     server_->PublishDone(s.dump(), report_written);
     if (linger_s_ != 0) {
       spdlog::info("live view: the run is done; serving {} at {} (Ctrl-C stops)",
                    linger_s_ < 0 ? std::string("until stopped") : FormatNumber("%.0f s more", linger_s_),
                    server_->url());
       const Timer lingering;
-      while (linger_s_ < 0 || lingering.ElapsedSeconds() < linger_s_) {
+      while ((linger_s_ < 0 || lingering.ElapsedSeconds() < linger_s_) && !InterruptRequested()) {
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
       }
     }
@@ -632,6 +635,11 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       ++summary.views;
     }
     if (progress) progress(summary.frames, expected_frames);
+    if (InterruptRequested()) {
+      summary.interrupted = true;
+      spdlog::warn("interrupted: stopping after frame {}, writing the outputs (again to abort)", summary.frames);
+      break;
+    }
   }
   SCAL3R_THROW_CHECK(summary.frames > 0) << o.input.string() << ": no frames";
 

@@ -72,6 +72,9 @@ struct ReconstructionSummary {
   int64_t loops = 0;
   int64_t points = 0;
   double seconds = 0.0;
+  // The run stopped early on SIGINT / SIGTERM (util/interrupt.h): the outputs cover the frames
+  // done.
+  bool interrupted = false;
 };
 
 // The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").
@@ -94,7 +97,9 @@ std::string ResolveBackbone(const ReconstructionOptions& options);
 // The frames of options.input (folder, video or synth: spec; see ReconstructionOptions::input).
 std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& options);
 
-// Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
+// Stops after the current frame when util/interrupt.h's InterruptRequested() turns true (the
+// CLI installs the handler), writing every output for the frames done; so does the live view's
+// linger. Throws scal3r::Error for bad input (missing weights or input, empty folder, unreadable or
 // differently sized frames), leaving what was written valid. With serve_port >= 0 the live view's
 // address is logged ("live view: http://127.0.0.1:PORT/") once it listens.
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
