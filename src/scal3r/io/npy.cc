@@ -82,9 +82,12 @@ NpyArray ParseNpy(const std::string& bytes, const std::string& what) {
     if (pos >= shape.size()) break;
     size_t end = pos;
     while (end < shape.size() && std::isdigit(static_cast<unsigned char>(shape[end]))) ++end;
-    SCAL3R_THROW_CHECK(end > pos) << what << ": malformed .npy shape (" << shape << ")";
+    SCAL3R_THROW_CHECK(end > pos && end - pos <= 13) << what << ": malformed .npy shape (" << shape << ")";
     array.shape.push_back(std::stoll(shape.substr(pos, end - pos)));
     SCAL3R_THROW_CHECK(array.shape.back() >= 0 && array.shape.back() < (int64_t{1} << 40)) << what << ": bad .npy shape";
+    // More elements than the file has bytes cannot fit (and would overflow the count).
+    SCAL3R_THROW_CHECK(count == 0 || array.shape.back() <= static_cast<int64_t>(bytes.size()) / count)
+        << what << ": .npy shape (" << shape << ") larger than the file";
     count *= array.shape.back();
     pos = end;
   }

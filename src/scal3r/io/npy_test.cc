@@ -47,6 +47,18 @@ TEST(Npy, RoundTripAndNumpyLayouts) {
   EXPECT_THROW(ReadNpy(dir / "type.npy"), Error);
   std::ofstream(dir / "junk.npy") << "hello";
   EXPECT_THROW(ReadNpy(dir / "junk.npy"), Error);
+  // Shapes the fuzzer found: a dimension of 20 digits (std::stoll would throw its own
+  // exception) and dimensions whose product overflows: named errors.
+  WriteRaw(dir / "digits.npy", "{'descr': '<f4', 'fortran_order': False, 'shape': (99999999999999999999,), }", "");
+  EXPECT_THROW(ReadNpy(dir / "digits.npy"), Error);
+  WriteRaw(dir / "huge.npy",
+           "{'descr': '<f4', 'fortran_order': False, 'shape': (549755813887, 549755813887, 549755813887), }", "abcd");
+  try {
+    ReadNpy(dir / "huge.npy");
+    FAIL() << "a shape larger than the file";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("larger than the file"), std::string::npos) << e.what();
+  }
   std::filesystem::remove_all(dir);
 }
 

@@ -48,7 +48,10 @@ std::vector<ColoredPoint> ReadPly(const std::filesystem::path& path) {
   std::vector<std::string> properties;
   for (const std::string& line : lines) {
     if (line.rfind("element vertex ", 0) == 0) {
-      count = std::stoll(line.substr(15));
+      const std::string n = line.substr(15);
+      SCAL3R_THROW_CHECK(!n.empty() && n.size() <= 18 && n.find_first_not_of("0123456789") == std::string::npos)
+          << path.string() << ": '" << line << "' (not a vertex count)";
+      count = std::stoll(n);
     } else if (line.rfind("element ", 0) == 0) {
       SCAL3R_THROW_CHECK(false) << path.string() << ": unexpected '" << line << "' (only vertices are read)";
     } else if (line.rfind("property ", 0) == 0) {
@@ -65,7 +68,8 @@ std::vector<ColoredPoint> ReadPly(const std::filesystem::path& path) {
   SCAL3R_THROW_CHECK(count >= 0 && (properties == expected || sources))
       << path.string() << ": expected vertices with float x, y, z, uchar red, green, blue (and int frame, float u, v)";
   const size_t stride = sources ? 27 : 15;
-  SCAL3R_THROW_CHECK(data.size() - body == static_cast<size_t>(count) * stride)
+  SCAL3R_THROW_CHECK(static_cast<size_t>(count) <= (data.size() - body) / stride &&
+                     data.size() - body == static_cast<size_t>(count) * stride)
       << path.string() << ": " << data.size() - body << " bytes of vertex data for " << count << " vertices";
   std::vector<ColoredPoint> points(static_cast<size_t>(count));
   for (size_t i = 0; i < points.size(); ++i) {

@@ -71,6 +71,14 @@ TEST(Ply, OtherLayoutsAndTruncationAreNamed) {
     EXPECT_NE(std::string(e.what()).find("short.ply: 184 bytes of vertex data for 7 vertices"), std::string::npos)
         << e.what();
   }
+  // Counts the fuzzer found: not a number (std::stoll would throw its own exception), and one
+  // whose bytes would overflow.
+  for (const std::string count : {"seven", "99999999999999999999", "1537228672809129302"}) {
+    std::string bad = data;
+    bad.replace(bad.find("element vertex 7"), 16, "element vertex " + count);
+    WriteFileAtomically(dir / "count.ply", bad);
+    EXPECT_THROW(ReadPly(dir / "count.ply"), Error) << count;
+  }
   const size_t at = data.find("property int frame");
   data.replace(at, 18, "property int index");
   WriteFileAtomically(dir / "other.ply", data);

@@ -77,10 +77,28 @@ bool DTypeFromSafetensorsTag(const std::string& tag, DType* dtype) {
 std::string SafetensorsTag(DType dtype) { return Info(dtype).safetensors_tag; }
 
 uint16_t FloatToHalf(float value) {
-  const _Float16 h = static_cast<_Float16>(value);  // IEEE conversion, round to nearest even
-  uint16_t bits = 0;
-  std::memcpy(&bits, &h, sizeof(bits));
-  return bits;
+  // IEEE binary32 -> binary16, round to nearest even (bit by bit: clang has no _Float16 on
+  // x86-64 without AVX-512 FP16 flags).
+  uint32_t f = 0;
+  std::memcpy(&f, &value, sizeof(f));
+  const uint32_t sign = (f >> 16) & 0x8000u;
+  const uint32_t abs = f & 0x7fffffffu;
+  if (abs >= 0x7f800000u) {  // inf, nan (quiet, payload kept where it fits)
+    return static_cast<uint16_t>(sign | 0x7c00u | (abs > 0x7f800000u ? 0x200u | ((abs >> 13) & 0x3ffu) : 0u));
+  }
+  if (abs >= 0x477ff000u) return static_cast<uint16_t>(sign | 0x7c00u);  // >= 65520 rounds to inf
+  auto round = [](uint32_t kept, uint32_t rest, uint32_t half) {
+    return kept + ((rest > half || (rest == half && (kept & 1u))) ? 1u : 0u);
+  };
+  if (abs < 0x38800000u) {  // below 2^-14: a subnormal half (or zero)
+    if (abs < 0x33000000u) return static_cast<uint16_t>(sign);  // below 2^-25: zero
+    const uint32_t mantissa = (abs & 0x7fffffu) | 0x800000u;
+    const int shift = 126 - static_cast<int>(abs >> 23);  // 14 .. 24
+    return static_cast<uint16_t>(
+        sign | round(mantissa >> shift, mantissa & ((1u << shift) - 1u), 1u << (shift - 1)));
+  }
+  // Normal: rebias the exponent (127 -> 15); a carry out of the mantissa is the next exponent.
+  return static_cast<uint16_t>(sign | round((abs - 0x38000000u) >> 13, abs & 0x1fffu, 0x1000u));
 }
 
 double HalfToDouble(uint16_t bits) {

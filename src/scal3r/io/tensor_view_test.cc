@@ -1,5 +1,6 @@
 #include "scal3r/io/tensor_view.h"
 
+#include <cmath>
 #include <cstring>
 #include <vector>
 
@@ -79,6 +80,42 @@ TEST(TensorView, DTypeTables) {
   EXPECT_FALSE(DTypeFromSafetensorsTag("F8_E4M3", &d));
   EXPECT_EQ(ContiguousStrides({2, 0}), (std::vector<int64_t>{0, 1}));
   EXPECT_EQ(ContiguousStrides({2, 1, 3, 3}), (std::vector<int64_t>{9, 9, 3, 1}));
+}
+
+// Every half value survives half -> double -> float -> half (NaNs stay NaN); halfway cases
+// round to even; overflow and underflow go to inf and zero.
+TEST(Half, FloatToHalfRoundTripsEveryHalfAndRoundsToNearestEven) {
+  for (uint32_t h = 0; h < 65536; ++h) {
+    const double v = HalfToDouble(static_cast<uint16_t>(h));
+    const uint16_t back = FloatToHalf(static_cast<float>(v));
+    if (std::isnan(v)) {
+      EXPECT_TRUE(std::isnan(HalfToDouble(back))) << h;
+    } else {
+      ASSERT_EQ(back, h) << "half 0x" << std::hex << h;
+    }
+  }
+  EXPECT_EQ(FloatToHalf(1.0f + 1.0f / 2048), 0x3c00);  // halfway between 1 and 1 + 2^-10: even
+  EXPECT_EQ(FloatToHalf(1.0f + 3.0f / 2048), 0x3c02);  // halfway, odd below: up
+  EXPECT_EQ(FloatToHalf(65504.0f), 0x7bff);
+  EXPECT_EQ(FloatToHalf(65519.0f), 0x7bff);
+  EXPECT_EQ(FloatToHalf(65520.0f), 0x7c00);
+  EXPECT_EQ(FloatToHalf(-1e9f), 0xfc00);
+  EXPECT_EQ(FloatToHalf(std::ldexp(1.0f, -25)), 0x0000);          // halfway to the smallest: even
+  EXPECT_EQ(FloatToHalf(std::ldexp(1.5f, -25)), 0x0001);
+  EXPECT_EQ(FloatToHalf(std::ldexp(1.0f, -14) * (1 - 1.0f / 4096)), 0x0400);  // rounds up to the smallest normal
+#if defined(__FLT16_MAX__) && !defined(__clang__)
+  // GCC's _Float16 conversion agrees on a sweep of float bit patterns.
+  for (uint64_t bits = 0; bits < (1ull << 32); bits += 4099) {
+    const uint32_t b = static_cast<uint32_t>(bits);
+    float f = 0;
+    std::memcpy(&f, &b, 4);
+    if (std::isnan(f)) continue;
+    const _Float16 h = static_cast<_Float16>(f);
+    uint16_t expected = 0;
+    std::memcpy(&expected, &h, 2);
+    ASSERT_EQ(FloatToHalf(f), expected) << "float bits 0x" << std::hex << b;
+  }
+#endif
 }
 
 }  // namespace
