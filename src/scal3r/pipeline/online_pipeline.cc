@@ -193,11 +193,8 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
 }
 
 std::vector<Rigid3d> OnlinePipeline::Finalize() {
-  if (!graph_) return online_;
-  graph_->Finalize();
-  std::vector<Rigid3d> poses;
-  for (frame_t v = 0; v < next_view_; ++v) poses.push_back(graph_->Estimate(v));
-  return poses;
+  if (graph_) graph_->Finalize();
+  return CurrentPoses();
 }
 
 std::vector<Rigid3d> OnlinePipeline::CurrentPoses() const {

@@ -293,7 +293,10 @@ class RunOutputWriter {
         << o.out.string() << ": cannot write the outputs";
   }
 
-  void AddView(const ViewResult& r, const SourceFrame& frame, const FramePreprocessor::Input& in, bool overlap) {
+  // Returns the view's points (camera frame) when it is a keyframe, else null.
+  const KeyframePoints* AddView(const ViewResult& r, const SourceFrame& frame, const FramePreprocessor::Input& in,
+                                bool overlap) {
+    const KeyframePoints* added = nullptr;
     is_overlap_.push_back(overlap);
     frame_of_view_.push_back(frame.index);
     stamp_of_view_.push_back(in.stamp);
@@ -319,6 +322,7 @@ class RunOutputWriter {
       }
       clouds_.push_back(std::move(kp));
       partial_keyframes_ << r.view << "\n" << std::flush;
+      added = &clouds_.back();
     }
     if (!overlap && o_.save_maps) {
       // Depth (z of the self point map) and confidence, full resolution.
@@ -342,13 +346,7 @@ class RunOutputWriter {
                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
                         {"keyframe", r.keyframe.is_keyframe}, {"loops", loops},
                         {"rss_mib", static_cast<double>(CurrentRssBytes()) / (1024.0 * 1024.0)}});
-  }
-
-  // The points of the view just added when it was a keyframe (camera frame), else null.
-  const KeyframePoints* last_keyframe_points() const {
-    return !clouds_.empty() && !frame_of_view_.empty() && clouds_.back().view + 1 == static_cast<frame_t>(frame_of_view_.size())
-               ? &clouds_.back()
-               : nullptr;
+    return added;
   }
 
   // The frames folder exports read: the input folder, or out/frames/ where the frames were saved.
@@ -628,10 +626,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       const ViewResult r = pipeline.ProcessView(in.image, reset && copy == 0, true);
       absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
-      writer.AddView(r, *frame, in, copy == 1);
-      if (live) {
-        live->AddView(r, frame->index, summary.frames, total.ElapsedSeconds(), writer.last_keyframe_points(), pipeline);
-      }
+      const KeyframePoints* points = writer.AddView(r, *frame, in, copy == 1);
+      if (live) live->AddView(r, frame->index, summary.frames, total.ElapsedSeconds(), points, pipeline);
       ++summary.views;
     }
     if (progress) progress(summary.frames, expected_frames);

@@ -4,11 +4,10 @@
 #include <regex>
 #include <set>
 
-#include <ATen/autocast_mode.h>
-
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
 #include "scal3r/nn/cut3r_loader.h"
+#include "scal3r/nn/precision.h"
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/file_util.h"
@@ -219,10 +218,8 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     start_batch = state.value("next_batch", int64_t{0});
     spdlog::info("resuming {} at step {} (epoch {}, batch {})", ckpt_path.string(), trainer.step(), start_epoch, start_batch);
   }
-  if (o.bf16_autocast) {
-    at::autocast::set_enabled(true);
-    at::autocast::set_autocast_gpu_dtype(torch::kBFloat16);
-  }
+  // CUDA bfloat16 autocast for the rest of the run (checked above: --bf16 needs CUDA).
+  const nn::AutocastScope autocast(o.bf16_autocast ? nn::Precision::kBf16 : nn::Precision::kFp32, device);
 
   BatchLoader loader(dataset, o.loader, device);
   const int64_t per_epoch = loader.batches_per_epoch();
