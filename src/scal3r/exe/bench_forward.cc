@@ -280,8 +280,10 @@ int BenchForward(const BenchForwardOptions& options) {
         {
           c10::InferenceMode guard;
           const nn::AutocastScope autocast(precision, device);
-          const nn::Cut3rFrameOutput out = model->ForwardFrame(image, stream.state(), stream.memory(),
-                                                               f == 0, refs, false, &t);
+          nn::Cut3rForwardOptions forward;
+          forward.timings = &t;
+          const nn::Cut3rFrameOutput out =
+              model->ForwardFrame(image, stream.state(), stream.memory(), f == 0, refs, forward);
           tokens.push_back(out.camera_token);
           const torch::Tensor points = out.head.pts3d_in_self_view.to(torch::kFloat32);
           (void)points.sum().item<float>();  // wait for the device

@@ -3,7 +3,9 @@
 // relative poses, Scal3R with the online pose graph, and with loop closure when a loop model is
 // given — and scored against the rendered ground truth: ATE (Sim(3) Umeyama, RMSE), RPE
 // (translation and rotation after the same alignment; delta 1 frame in the table, 1, 5 and 10 in
-// demo.json) and frames/s, as a table on stdout, demo.json and demo.md.
+// demo.json) and frames/s, as a table on stdout, demo.json and demo.md. --state-update both runs
+// every variant a second time with TTT3R's state update (names suffixed _ttt3r; ratios stay
+// against the first global anchor and chain).
 #include <cstdio>
 #include <string>
 #include <thread>
@@ -27,6 +29,7 @@ namespace {
 struct Variant {
   std::string name, description;
   bool relative_pose = true, pgo = true, loops = false;
+  bool ttt3r = false;  // TTT3R's state update (nn/state_update.h) instead of CUT3R's
 };
 
 struct VariantResult {
@@ -72,6 +75,7 @@ int RunDemo(int argc, char** argv) {
   uint64_t seed = 1001;
   std::filesystem::path weights, loop_weights, out = "scal3r_demo";
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::string state_update = "cut3r";
   app.add_option("--world", world, "indoor (ring of rooms) or outdoor (streets, figure-8 route)")
       ->check(CLI::IsMember({"indoor", "outdoor"}))->capture_default_str();
   app.add_option("--frames", frames, "Frames of the loop")->check(CLI::Range(8, 1000000))->capture_default_str();
@@ -83,6 +87,9 @@ int RunDemo(int argc, char** argv) {
   app.add_option("--loop-weights", loop_weights, "Loop-descriptor model for the PGO + loops variant (default "
                  "with the embedded model: models/" + std::string(kEmbeddedLoopModelFile) + "; without one that variant is skipped)");
   app.add_option("--out", out, "Output folder: one run folder per variant, demo.json, demo.md")->capture_default_str();
+  app.add_option("--state-update", state_update, "The backbone's state update: cut3r, ttt3r (TTT3R's weighted update, "
+                 "attn mode, bias 0), or both (every variant twice, on the same frames)")
+      ->check(CLI::IsMember({"cut3r", "ttt3r", "both"}))->capture_default_str();
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   torch::set_num_threads(threads);
@@ -104,12 +111,24 @@ int RunDemo(int argc, char** argv) {
     const std::string input = "synth:" + world + "?seed=" + std::to_string(seed) + "&frames=" + std::to_string(frames) +
                               "&size=" + std::to_string(W) + "x" + std::to_string(H) + "&fps=" + fps_text;
     std::printf("scal3r demo: %s with %s\n", input.c_str(), weights.string().c_str());
-    const std::vector<Variant> variants = {
+    const std::vector<Variant> base_variants = {
         {"global_anchor", "backbone's own absolute poses", false, false, false},
         {"chain", "relative poses chained (no pose graph)", true, false, false},
         {"pgo", "Scal3R: online pose graph", true, true, false},
         {"pgo_loops", "Scal3R: pose graph + loop closure", true, true, true},
     };
+    std::vector<Variant> variants;
+    for (const bool ttt3r : {false, true}) {
+      if ((ttt3r && state_update == "cut3r") || (!ttt3r && state_update == "ttt3r")) continue;
+      for (Variant v : base_variants) {
+        v.ttt3r = ttt3r;
+        if (ttt3r) {
+          v.name += "_ttt3r";
+          v.description += ", TTT3R state update";
+        }
+        variants.push_back(v);
+      }
+    }
     std::vector<VariantResult> results;
     for (const Variant& v : variants) {
       VariantResult r;
@@ -127,6 +146,7 @@ int RunDemo(int argc, char** argv) {
       o.backbone = ResolveBackbone(o);
       ApplyReconstructionPreset("default", o.backbone, &o);
       o.relative_pose = v.relative_pose;
+      if (v.ttt3r) o.state_update.rule = nn::StateUpdateRule::kTtt3r;
       o.pipeline.enable_pgo = v.pgo;
       if (v.loops) o.loop_weights = loop_weights;
       o.report = true;  // out/<variant>/report.html against the rendered ground truth
@@ -168,7 +188,8 @@ int RunDemo(int argc, char** argv) {
                       r.skipped_why.c_str());
       }
       table += row;
-      nlohmann::ordered_json j = {{"name", r.name}, {"description", r.description}, {"ran", r.ran}};
+      nlohmann::ordered_json j = {{"name", r.name}, {"description", r.description}, {"ran", r.ran},
+                                  {"state_update", r.name.find("_ttt3r") != std::string::npos ? "ttt3r" : "cut3r"}};
       if (r.ran) {
         j["ate_rmse"] = r.ate;
         j["ate_over_global_anchor"] = anchor > 0 ? r.ate / anchor : 0.0;

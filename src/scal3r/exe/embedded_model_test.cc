@@ -158,6 +158,46 @@ TEST_F(EmbeddedModelTest, Bf16RunsFollowTheFloat32Trajectory) {
   EXPECT_NE(r.err.find("fp16 needs a CUDA device"), std::string::npos) << r.err;
 }
 
+// TTT3R's state update (nn/state_update.h; parity in nn/ttt3r_parity_test) through `scal3r run`:
+// recorded in run.json, a different but sane trajectory, and its flags refused without it.
+TEST_F(EmbeddedModelTest, Ttt3rStateUpdateRunsAndIsRecorded) {
+  Trajectory t[3];
+  const std::vector<std::vector<std::string>> extra = {
+      {}, {"--state-update", "ttt3r"}, {"--state-update", "ttt3r", "--ttt3r-mode", "delta", "--ttt3r-bias", "-1"}};
+  for (size_t k = 0; k < extra.size(); ++k) {
+    const auto out = dir_ / ("state" + std::to_string(k));
+    std::vector<std::string> args = {"run", "--input", "synth:indoor?seed=2001&frames=12&fps=10", "--out",
+                                     out.string(), "--sync-global-solves", "--threads", "2"};
+    args.insert(args.end(), extra[k].begin(), extra[k].end());
+    const auto r = testing::RunScal3r(args, dir_);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto options = nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"];
+    EXPECT_EQ(options["state_update"], k == 0 ? "cut3r" : "ttt3r");
+    EXPECT_EQ(options["ttt3r_mode"], k == 2 ? "delta" : "attn");
+    EXPECT_DOUBLE_EQ(options["ttt3r_bias"].get<double>(), k == 2 ? -1.0 : 0.0);
+    t[k] = ReadTumTrajectory(out / "trajectory.tum");
+    ASSERT_EQ(t[k].size(), 12u);
+  }
+  for (size_t k = 1; k < 3; ++k) {
+    double extent = 0, moved = 0;
+    for (size_t i = 0; i < 12; ++i) {
+      const Eigen::Vector3d a = t[0].world_from_cam[i].topRightCorner<3, 1>();
+      const Eigen::Vector3d b = t[k].world_from_cam[i].topRightCorner<3, 1>();
+      ASSERT_TRUE(b.allFinite());
+      extent = std::max(extent, a.norm());
+      moved = std::max(moved, (b - a).norm());
+    }
+    EXPECT_GT(moved, 1e-6 * extent) << "run " << k << ": the TTT3R update changed nothing";
+    EXPECT_LT(moved, 2.0 * extent) << "run " << k;
+  }
+  const auto r = testing::RunScal3r({"run", "--input", "synth:indoor?frames=2", "--out", (dir_ / "bad").string(),
+                                     "--ttt3r-bias", "1"},
+                                    dir_);
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("--ttt3r-bias applies with --state-update ttt3r only"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "bad"));
+}
+
 struct HeldOutWorld {
   const char* world;
   const char* seed;

@@ -91,6 +91,19 @@ int RunRun(int argc, char** argv) {
                  "faster; outputs stay float32), fp16 (CUDA)")
       ->check(CLI::IsMember({"fp32", "bf16", "fp16"}))
       ->capture_default_str();
+  std::string state_update = "cut3r", ttt3r_mode = "attn";
+  app.add_option("--state-update", state_update, "CUT3R: how the state is written after a frame: cut3r (replaced) "
+                 "or ttt3r (TTT3R's training-free per-token weighted update, as the official research revision)")
+      ->check(CLI::IsMember({"cut3r", "ttt3r"}))
+      ->capture_default_str();
+  app.add_option("--ttt3r-mode", ttt3r_mode, "With --state-update ttt3r: the weight from the state's cross-attention "
+                 "to the image (attn) or from how far each state token moved (delta)")
+      ->check(CLI::IsMember({"attn", "delta"}))
+      ->capture_default_str();
+  app.add_option("--ttt3r-bias", o.state_update.bias, "With --state-update ttt3r: added before the sigmoid (larger: "
+                 "closer to cut3r's full update)")->capture_default_str();
+  app.add_option("--ttt3r-scale", o.state_update.scale, "With --ttt3r-mode delta: multiplies 1 - cos")
+      ->capture_default_str();
   app.add_option("--serve", o.serve_port, "Live view on http://127.0.0.1:PORT/ while the run goes (poses and points "
                  "pushed as frames arrive; 0: any free port, printed)")
       ->check(CLI::Range(0, 65535));
@@ -116,6 +129,13 @@ int RunRun(int argc, char** argv) {
     app.clear();
     if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
     if (embedded) o.weights = weights;
+    o.state_update.rule = nn::StateUpdateRuleFromString(state_update);
+    o.state_update.mode = nn::Ttt3rModeFromString(ttt3r_mode);
+    if (!o.state_update.ttt3r()) {
+      for (const char* flag : {"--ttt3r-mode", "--ttt3r-bias", "--ttt3r-scale"}) {
+        SCAL3R_THROW_CHECK(app.get_option(flag)->count() == 0) << flag << " applies with --state-update ttt3r only";
+      }
+    }
     o.loop_threshold_from_model = app.get_option("--loop-threshold")->count() == 0;
     o.confidence_from_model = app.get_option("--point-confidence")->count() == 0;
     if (no_loop_closure) {

@@ -120,6 +120,14 @@ TEST_F(RunStream3rCliTest, BadInputIsANamedError) {
   r = testing::RunScal3r(args, dir_);
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("multiple of 14"), std::string::npos) << r.err;
+  // TTT3R's state update needs a recurrent state: refused before anything is written.
+  args = Args("bad4");
+  args.push_back("--state-update");
+  args.push_back("ttt3r");
+  r = testing::RunScal3r(args, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("CUT3R backbone only"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "bad4" / "trajectory.tum"));
 }
 
 }  // namespace

@@ -248,7 +248,8 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
   const auto no_loops = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4&size=96x64",
                                             "--no-loop-closure", "--out", (dir_ / "run_no_loops").string(),
                                             "--threads", "2"}, dir_);
-  const auto demo = testing::RunScal3r({"demo", "--frames", "10", "--out", (dir_ / "demo").string(), "--threads", "2"}, dir_);
+  const auto demo = testing::RunScal3r({"demo", "--frames", "10", "--out", (dir_ / "demo").string(), "--threads", "2",
+                                        "--state-update", "both"}, dir_);
   ::setenv("SCAL3R_MODELS", (dir_ / "nowhere").c_str(), 1);
   const auto missing = testing::RunScal3r({"run", "--input", "synth:outdoor?seed=9&frames=4", "--out",
                                            (dir_ / "run_missing").string()}, dir_);
@@ -264,9 +265,12 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
                    .at("options").at("loop_closure").get<bool>());
   ASSERT_EQ(demo.exit_code, 0) << demo.err;
   const auto demo_json = nlohmann::json::parse(ReadFileToString(dir_ / "demo" / "demo.json"));
-  ASSERT_EQ(demo_json.at("variants").size(), 4u);
-  for (int k = 0; k < 4; ++k) {
+  // --state-update both: the four variants with CUT3R's state update, then the four with TTT3R's.
+  ASSERT_EQ(demo_json.at("variants").size(), 8u);
+  for (int k = 0; k < 8; ++k) {
     const auto& v = demo_json["variants"][k];
+    EXPECT_EQ(v.at("state_update"), k < 4 ? "cut3r" : "ttt3r") << v.dump();
+    EXPECT_EQ(v.at("name").get<std::string>().find("_ttt3r") != std::string::npos, k >= 4) << v.dump();
     EXPECT_TRUE(v.at("ran").get<bool>()) << v.dump();
     EXPECT_EQ(v.at("frames").get<int>(), 10);
     EXPECT_TRUE(std::isfinite(v.at("ate_rmse").get<double>()) && v.at("ate_rmse").get<double>() > 0.0) << v.dump();
@@ -274,6 +278,8 @@ TEST_F(SynthCliTest, BackboneFromScratchThenRelposeThenRun) {
     EXPECT_GT(v.at("rpe_by_gap").at("5").at("rot_deg_rmse").get<double>(), 0.0);
   }
   EXPECT_DOUBLE_EQ(demo_json["variants"][0]["ate_over_global_anchor"].get<double>(), 1.0);
+  EXPECT_NE(demo_json["variants"][2]["ate_rmse"].get<double>(), demo_json["variants"][6]["ate_rmse"].get<double>())
+      << "pgo and pgo_ttt3r gave the same trajectory";
   EXPECT_NE(demo.out.find("| pgo (Scal3R: online pose graph) |"), std::string::npos) << demo.out;
   EXPECT_EQ(CountLines(dir_ / "demo" / "chain" / "groundtruth.tum"), 10);
   EXPECT_EQ(missing.exit_code, 2);

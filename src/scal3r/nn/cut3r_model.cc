@@ -346,7 +346,9 @@ torch::Tensor Cut3rModelImpl::RelativePosesFromRaw(const torch::Tensor& raw9) { 
 Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const torch::Tensor& state,
                                               const torch::Tensor& mem, bool use_pose_token,
                                               const std::vector<torch::Tensor>& reference_tokens,
-                                              bool record_intermediates, Cut3rTimings* timings) {
+                                              const Cut3rForwardOptions& options) {
+  const bool record_intermediates = options.record_intermediates;
+  Cut3rTimings* timings = options.timings;
   Cut3rFrameOutput out;
   Timer timer;
   const int64_t B = image.size(0), H = image.size(2), W = image.size(3);
@@ -392,6 +394,8 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
   std::vector<torch::Tensor> xs;
   torch::Tensor split_queries;  // split mode: the query rows after the last layer
   const bool split = query_rows_only_graph && K > 0 && masked == K && torch::GradMode::is_enabled();
+  SCAL3R_THROW_CHECK(!(split && options.state_attention))
+      << "the state attention signal is not computed in the query-rows-only training mode";
   if (split) {
     const int64_t Nb = x.size(1) - K;
     torch::Tensor xb = x.narrow(1, 0, Nb), q = x.narrow(1, Nb, K);
@@ -412,9 +416,19 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
     split_queries = q;
     x = xb;
   } else {
+    AttentionProbe probe;
+    probe.want_mean_logit = options.state_attention;
+    probe.want_logits = options.state_attention && record_intermediates;
     for (int64_t l = 0; l < config.dec_depth; ++l) {
       const torch::Tensor s_next = dec_blocks_state[l]->as<DecoderBlock>()->forward(
-          s, x, spos, xpos, &rope, 0, masked);
+          s, x, spos, xpos, &rope, 0, masked, options.state_attention ? &probe : nullptr);
+      if (options.state_attention) {
+        // Every layer has the same number of heads and keys: the mean of the per-layer means
+        // over heads is the mean over layers x heads x keys.
+        const torch::Tensor layer_mean = probe.mean_logit.mean(1);  // [B, S]
+        out.state_attention = l == 0 ? layer_mean : out.state_attention + layer_mean;
+        if (probe.want_logits) out.state_cross_logits.push_back(probe.logits);
+      }
       const torch::Tensor x_next =
           dec_blocks[l]->as<DecoderBlock>()->forward(x, s, xpos, spos, &rope, masked, 0);
       s = s_next;
@@ -422,6 +436,7 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
       xs.push_back(x);
       if (record_intermediates) out.dec_state.push_back(s);
     }
+    if (options.state_attention) out.state_attention = out.state_attention / static_cast<double>(config.dec_depth);
   }
   s = dec_norm_state(s);
   {

@@ -133,6 +133,16 @@ struct Cut3rFrameOutput {
   // after each layer [B, S, D] (last one normalised).
   torch::Tensor enc_tokens, patch_pos;
   std::vector<torch::Tensor> dec_img, dec_state;
+  // Cut3rForwardOptions::state_attention: per state token the mean pre-softmax logit of the state
+  // decoder's cross-attention over its layers, heads and the 1+N image keys (the K queries are
+  // not keys) [B, S] float32; with record_intermediates also every layer's logits
+  // [B, Hs, S, 1+N].
+  torch::Tensor state_attention;
+  std::vector<torch::Tensor> state_cross_logits;
+  // Cut3rStream with the TTT3R rule (state_update.h): the per-token weight w [B, S] (ones on the
+  // first view, where the rule does not apply) and, from the second view on, its signal [B, S]:
+  // attn the mean logit, delta 1 - cos (w = sigmoid(signal [* scale] + bias)).
+  torch::Tensor ttt3r_weight, ttt3r_signal;
 };
 
 // Wall-clock seconds spent in each part of ForwardFrame (CPU timing; on CUDA, kernels are
@@ -141,6 +151,12 @@ struct Cut3rTimings {
   double encoder_s = 0.0;
   double decoder_s = 0.0;  // queries, both decoders, pose memory read and write
   double head_s = 0.0;     // DPT / linear heads, pose heads
+};
+
+struct Cut3rForwardOptions {
+  bool record_intermediates = false;  // fill the intermediates of Cut3rFrameOutput
+  bool state_attention = false;       // fill Cut3rFrameOutput::state_attention (TTT3R)
+  Cut3rTimings* timings = nullptr;    // if set, the wall-clock split of the frame
 };
 
 class Cut3rModelImpl : public torch::nn::Module {
@@ -158,8 +174,7 @@ class Cut3rModelImpl : public torch::nn::Module {
   Cut3rFrameOutput ForwardFrame(const torch::Tensor& image, const torch::Tensor& state,
                                 const torch::Tensor& mem, bool use_pose_token,
                                 const std::vector<torch::Tensor>& reference_tokens,
-                                bool record_intermediates = false,
-                                Cut3rTimings* timings = nullptr);
+                                const Cut3rForwardOptions& options = {});
   // cur_from_ref 4x4 poses from raw head outputs [B, K, 9] (row-wise Gram-Schmidt).
   static torch::Tensor RelativePosesFromRaw(const torch::Tensor& raw9);
 

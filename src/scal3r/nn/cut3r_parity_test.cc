@@ -14,6 +14,7 @@
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/tensor_testing.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/testing.h"
 
@@ -25,18 +26,7 @@ std::filesystem::path FixtureDir() {
   return testing::DataDir("SCAL3R_CUT3R_FIXTURE", "fixtures/cut3r_tiny");
 }
 
-// |a - b| <= atol + rtol |b| everywhere; reports the worst element.
-void ExpectClose(const torch::Tensor& actual, const torch::Tensor& expected, double atol,
-                 double rtol, const std::string& what) {
-  ASSERT_TRUE(actual.defined()) << what << " not computed";
-  ASSERT_EQ(actual.sizes(), expected.sizes()) << what;
-  if (expected.numel() == 0) return;
-  const torch::Tensor a = actual.to(torch::kFloat64), b = expected.to(torch::kFloat64);
-  const torch::Tensor excess = (a - b).abs() - (atol + rtol * b.abs());
-  const double worst = excess.max().item<double>();
-  const double max_abs = (a - b).abs().max().item<double>();
-  EXPECT_LE(worst, 0.0) << what << ": max abs difference " << max_abs;
-}
+using testing::ExpectClose;
 
 TEST(Cut3rParity, ReplaysRecordedSequence) {
   const auto dir = FixtureDir();

@@ -7,6 +7,7 @@ namespace nn {
 
 Cut3rStream::Cut3rStream(Cut3rModel model, const Cut3rStreamOptions& options)
     : model_(std::move(model)), options_(options) {
+  SCAL3R_THROW_CHECK(options_.state_update.Check()) << "invalid state update options";
   c10::InferenceMode guard;
   init_state_ = model_->InitialState();
   init_memory_ = model_->pose_retriever->mem.detach().clone();
@@ -19,10 +20,32 @@ Cut3rFrameOutput Cut3rStream::Step(const torch::Tensor& image,
                                    bool reset_flag) {
   c10::InferenceMode guard;
   const bool use_pose_token = num_steps_ == 0 || (reset_flag && options_.pose_token_on_reset);
-  Cut3rFrameOutput out = model_->ForwardFrame(image, state_, memory_, use_pose_token,
-                                              reference_tokens, options_.record_intermediates);
+  const StateUpdateOptions& rule = options_.state_update;
+  // TTT3R applies from the second view of the stream on (also after a reset: State A).
+  const bool ttt3r = rule.ttt3r() && num_steps_ > 0;
+  Cut3rForwardOptions forward;
+  forward.record_intermediates = options_.record_intermediates;
+  forward.state_attention = ttt3r && rule.mode == Ttt3rMode::kAttn;
+  Cut3rFrameOutput out = model_->ForwardFrame(image, state_, memory_, use_pose_token, reference_tokens, forward);
   pending_state_ = out.new_state;
   pending_memory_ = out.new_mem;
+  if (ttt3r) {
+    if (rule.mode == Ttt3rMode::kAttn) {
+      out.ttt3r_signal = out.state_attention;
+    } else {
+      // How far each token moved: 1 - cos over the channels, state = the state entering the view.
+      const torch::Tensor cosine = torch::cosine_similarity(out.new_state.to(torch::kFloat32),
+                                                            state_.to(torch::kFloat32), -1, 1e-8);
+      out.ttt3r_signal = 1 - cosine;
+    }
+    const torch::Tensor scaled = rule.mode == Ttt3rMode::kDelta ? out.ttt3r_signal * rule.scale : out.ttt3r_signal;
+    out.ttt3r_weight = torch::sigmoid(scaled + rule.bias);  // [B, S]
+    const torch::Tensor m = out.ttt3r_weight.unsqueeze(-1).to(out.new_state.scalar_type());
+    pending_state_ = out.new_state * m + state_ * (1 - m);
+  } else if (rule.ttt3r()) {
+    out.ttt3r_weight = torch::ones({out.new_state.size(0), out.new_state.size(1)},
+                                   out.new_state.options().dtype(torch::kFloat32));
+  }
   ++num_steps_;
   return out;
 }

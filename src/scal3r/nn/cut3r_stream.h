@@ -1,6 +1,8 @@
 // One CUT3R/Scal3R stream: the recurrent state and pose memory of a video, advanced one frame at
 // a time. A step leaves the new state pending; the caller commits it (the frame updates the state)
 // or discards it (a read-only frame, e.g. not a keyframe), and may reset to the initial state.
+// With the TTT3R rule (state_update.h) the pending state is already the weighted blend of the
+// new and the current state; the memory is always the new one.
 #pragma once
 
 #include <vector>
@@ -8,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/nn/cut3r_model.h"
+#include "scal3r/nn/state_update.h"
 
 namespace scal3r {
 namespace nn {
@@ -18,6 +21,8 @@ struct Cut3rStreamOptions {
   bool pose_token_on_reset = true;
   // Keep encoder/decoder intermediates in every step's output (tests, debugging).
   bool record_intermediates = false;
+  // How Commit writes the state: CUT3R's replacement (default) or TTT3R's per-token blend.
+  StateUpdateOptions state_update;
 };
 
 class Cut3rStream {

@@ -125,7 +125,8 @@ CrossAttentionImpl::CrossAttentionImpl(int64_t dim, int64_t heads) : num_heads(h
 
 torch::Tensor CrossAttentionImpl::forward(const torch::Tensor& query, const torch::Tensor& memory,
                                           const torch::Tensor& qpos, const torch::Tensor& kpos,
-                                          const RopeOptions* rope, int64_t num_excluded_keys) {
+                                          const RopeOptions* rope, int64_t num_excluded_keys,
+                                          AttentionProbe* probe) {
   torch::Tensor mem = memory;
   torch::Tensor mpos = kpos;
   if (num_excluded_keys > 0) {
@@ -139,6 +140,15 @@ torch::Tensor CrossAttentionImpl::forward(const torch::Tensor& query, const torc
   if (rope != nullptr && qpos.defined() && mpos.defined()) {
     q = ApplyRope2d(q, qpos, *rope);
     k = ApplyRope2d(k, mpos, *rope);
+  }
+  if (probe != nullptr && (probe->want_mean_logit || probe->want_logits)) {
+    const double scale = 1.0 / std::sqrt(static_cast<double>(q.size(-1)));
+    const torch::Tensor qf = q.to(torch::kFloat32), kf = k.to(torch::kFloat32);
+    if (probe->want_mean_logit) {
+      // The logit is linear in k: mean_j (q . k_j) = q . mean_j k_j.
+      probe->mean_logit = torch::matmul(qf, kf.mean(-2, true).transpose(-2, -1)).squeeze(-1) * scale;
+    }
+    if (probe->want_logits) probe->logits = torch::matmul(qf, kf.transpose(-2, -1)) * scale;
   }
   return proj(MergeHeads(ScaledDotProductAttention(q, k, v)));
 }
@@ -170,10 +180,10 @@ DecoderBlockImpl::DecoderBlockImpl(int64_t dim, int64_t num_heads, int64_t mlp_h
 torch::Tensor DecoderBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& y,
                                         const torch::Tensor& xpos, const torch::Tensor& ypos,
                                         const RopeOptions* rope, int64_t num_query_only,
-                                        int64_t num_excluded_memory) {
+                                        int64_t num_excluded_memory, AttentionProbe* cross_probe) {
   torch::Tensor out = x + attn(norm1(x), xpos, rope, num_query_only);
   const torch::Tensor y_normed = norm_y(y);
-  out = out + cross_attn(norm2(out), y_normed, xpos, ypos, rope, num_excluded_memory);
+  out = out + cross_attn->forward(norm2(out), y_normed, xpos, ypos, rope, num_excluded_memory, cross_probe);
   return out + mlp(norm3(out));
 }
 

@@ -50,15 +50,24 @@ class AttentionImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Attention);
 
+// What a cross-attention can report besides its output (TTT3R's state update reads it). The
+// logits are pre-softmax, (q . k) / sqrt(head dim) after RoPE, in float32, over the keys attended.
+struct AttentionProbe {
+  bool want_mean_logit = false;  // mean over keys [B, H, Nq], from q . mean(k): no [Nq, Nk] matrix
+  bool want_logits = false;      // every logit [B, H, Nq, Nk] (tests, debugging)
+  torch::Tensor mean_logit, logits;
+};
+
 // Cross-attention with "projq", "projk", "projv", "proj".
 class CrossAttentionImpl : public torch::nn::Module {
  public:
   CrossAttentionImpl(int64_t dim, int64_t num_heads);
   // query: [B, Nq, C]; memory: [B, Nk, C]; positions as in Attention. The last
-  // `num_excluded_keys` memory tokens are ignored.
+  // `num_excluded_keys` memory tokens are ignored. probe: what else to report (may be null).
   torch::Tensor forward(const torch::Tensor& query, const torch::Tensor& memory,
                         const torch::Tensor& qpos, const torch::Tensor& kpos,
-                        const RopeOptions* rope, int64_t num_excluded_keys = 0);
+                        const RopeOptions* rope, int64_t num_excluded_keys = 0,
+                        AttentionProbe* probe = nullptr);
   torch::nn::Linear projq{nullptr}, projk{nullptr}, projv{nullptr}, proj{nullptr};
   int64_t num_heads;
 };
@@ -81,10 +90,11 @@ class DecoderBlockImpl : public torch::nn::Module {
   DecoderBlockImpl(int64_t dim, int64_t num_heads, int64_t mlp_hidden);
   // x: [B, N, C] with positions xpos; y: memory [B, M, C] with ypos. num_query_only: the last
   // tokens of x that no other token of x attends to. num_excluded_memory: the last tokens of y
-  // that x does not attend to.
+  // that x does not attend to. cross_probe: reports of the cross-attention (may be null).
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& y, const torch::Tensor& xpos,
                         const torch::Tensor& ypos, const RopeOptions* rope,
-                        int64_t num_query_only = 0, int64_t num_excluded_memory = 0);
+                        int64_t num_query_only = 0, int64_t num_excluded_memory = 0,
+                        AttentionProbe* cross_probe = nullptr);
   // The query-only rows q [B, K, C] of forward(cat(x, q), y, ...) with num_query_only = K,
   // computed from the other rows x alone (which they do not change): the same values, and an
   // autograd graph over the K rows only (training).

@@ -16,6 +16,7 @@
 
 #include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/nn/stream3r_stream.h"
+#include "scal3r/nn/tensor_testing.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/testing.h"
 
@@ -34,15 +35,7 @@ double MaxAbsDiff(const torch::Tensor& a, const torch::Tensor& b) {
   return (a.to(torch::kFloat64) - b.to(torch::kFloat64)).abs().max().item<double>();
 }
 
-void ExpectClose(const torch::Tensor& actual, const torch::Tensor& expected, double atol, double rtol,
-                 const std::string& what) {
-  ASSERT_TRUE(actual.defined()) << what << " not computed";
-  ASSERT_EQ(actual.sizes(), expected.sizes()) << what;
-  if (expected.numel() == 0) return;
-  const torch::Tensor a = actual.to(torch::kFloat64), b = expected.to(torch::kFloat64);
-  const double worst = ((a - b).abs() - (atol + rtol * b.abs())).max().item<double>();
-  EXPECT_LE(worst, 0.0) << what << ": max abs difference " << MaxAbsDiff(a, b);
-}
+using testing::ExpectClose;
 
 // Zero-padded to `kmax` rows along dim 0 (unused reference slots are zero in the fixture).
 torch::Tensor PadRows(const torch::Tensor& x, int64_t kmax) {

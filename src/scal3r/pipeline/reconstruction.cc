@@ -150,7 +150,7 @@ bool ReconstructionOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(cache_window, 0);
   SCAL3R_CHECK_OPTION_GE(serve_port, -1);
   SCAL3R_CHECK_OPTION_LE(serve_port, 65535);
-  return frames.Check() && pipeline.Check();
+  return frames.Check() && pipeline.Check() && state_update.Check();
 }
 
 std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& o) {
@@ -184,6 +184,9 @@ RunBackbone ResolveRunBackbone(const ReconstructionOptions& o, const ModelMetada
   b.name = ResolveBackbone(o);
   b.size = o.size > 0 ? o.size : (b.name == "stream3r" ? 518 : 512);
   if (b.name == "stream3r") {
+    SCAL3R_THROW_CHECK(!o.state_update.ttt3r())
+        << o.weights.string() << ": the TTT3R state update applies to the CUT3R backbone only (this is a "
+        << "STream3R checkpoint, whose KV cache has no recurrent state)";
     SCAL3R_THROW_CHECK(b.size % 14 == 0) << "--size must be a multiple of 14 for STream3R (got " << b.size << ")";
   } else {
     SCAL3R_THROW_CHECK(b.size == 512 || b.size == 224) << "--size must be 512 or 224 for CUT3R (got " << b.size << ")";
@@ -211,7 +214,9 @@ void LoadRunBackbone(const ReconstructionOptions& o, const torch::Device& device
     nn::Cut3rLoadOptions load;
     load.device = device;
     nn::LoadedCut3r model = nn::LoadCut3r(o.weights, load);
-    b->backbone = std::make_shared<nn::Cut3rBackbone>(model.model);
+    nn::Cut3rStreamOptions stream;
+    stream.state_update = o.state_update;
+    b->backbone = std::make_shared<nn::Cut3rBackbone>(model.model, stream);
     b->model_string = model.model_string;
   }
 }
@@ -558,7 +563,9 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"num_init_frames", o.pipeline.keyframes.num_init_frames},
           {"keyframe_overlap_thr", o.pipeline.keyframes.overlap_threshold},
           {"keyframe_min_confidence", o.pipeline.keyframes.min_confidence}, {"point_confidence", o.point_confidence},
-          {"device", o.device}, {"precision", o.precision}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
+          {"device", o.device}, {"precision", o.precision},
+          {"state_update", nn::ToString(o.state_update.rule)}, {"ttt3r_mode", nn::ToString(o.state_update.mode)},
+          {"ttt3r_bias", o.state_update.bias}, {"ttt3r_scale", o.state_update.scale}, {"save_maps", o.save_maps}, {"calib", o.calib.string()}, {"exports", exports},
           {"report", o.report}, {"serve_port", o.serve_port},
           {"model_string", b.model_string}};
 }

@@ -12,6 +12,7 @@
 
 #include "scal3r/export/run_export.h"
 #include "scal3r/io/frame_source.h"
+#include "scal3r/nn/state_update.h"
 #include "scal3r/pipeline/online_pipeline.h"
 
 namespace scal3r {
@@ -43,6 +44,9 @@ struct ReconstructionOptions {
   // The backbone's compute precision: fp32, bf16 (CPU: oneDNN, ~4x faster on AVX-512 bf16
   // hardware), fp16 (CUDA); outputs and everything downstream stay float32 (nn/precision.h).
   std::string precision = "fp32";
+  // CUT3R: how the recurrent state is written after a frame (nn/state_update.h): CUT3R's own
+  // replacement (default) or TTT3R's per-token weighted update. STream3R has no such state.
+  nn::StateUpdateOptions state_update;
   bool kitti_trajectory = false;  // also write trajectory.kitti
   double point_confidence = 1.2;  // fused cloud: self points with confidence above this
   int point_subsample = 2;        // ... every n-th pixel per axis of each keyframe
