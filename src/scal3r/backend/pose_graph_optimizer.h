@@ -36,6 +36,10 @@ struct PoseGraphOptimizerSummary {
   int successful_steps = 0;
   bool converged = false;     // a tolerance was met (not the iteration limit)
   double seconds = 0.0;
+  // Where the seconds went: the pattern, its symbolic analysis and the per-factor offsets
+  // (once per solve); linearisation and assembly of the normal equations; damping, numeric
+  // factorisation and solve; retraction and the cost of a trial step.
+  double setup_s = 0.0, linearize_s = 0.0, factorize_s = 0.0, evaluate_s = 0.0;
   std::string message;
 };
 

@@ -181,7 +181,13 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--outlier-rate", pgo_options.outlier_rate, "Fraction of gross outliers")->capture_default_str();
   pgo->add_option("--seed", pgo_options.seed, "Random seed")->capture_default_str();
   pgo->add_option("--smoother-every", pgo_options.smoother_every,
-                  "Compare with a full smoother (batch solve) every N frames (0: off)");
+                  "The exact-incremental yardstick: the whole graph so far solved to convergence every N frames "
+                  "(offline), compared with each pass's online estimates at those frames (0: off)");
+  pgo->add_option("--fps", pgo_options.fps, "Also feed the stream at these camera rates by the wall clock "
+                  "(comma-separated, e.g. 5,15,30), as the pipeline does between forward passes")
+      ->delimiter(',')->check(CLI::PositiveNumber);
+  pgo->add_option("--max-frames", pgo_options.max_frames, "Only the first N frames of the generated stream (0: all)")
+      ->check(CLI::NonNegativeNumber);
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
   pgo->add_flag("--skip-stream", pgo_options.skip_stream, "Only the g2o graphs (ours vs Ceres)");
   BenchLoopOptions loop_options;

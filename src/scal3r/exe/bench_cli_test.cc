@@ -1,5 +1,8 @@
 // The benchmarks run and report what they promise (a smoke test of `scal3r bench forward
-// --backbone stream3r` and `scal3r bench train` on their tiny configurations; no timing is judged).
+// --backbone stream3r` and `scal3r bench train` on their tiny configurations, and of `scal3r
+// bench pgo`'s paced passes and smoother yardstick on a short KITTI stream; no timing is judged).
+#include <cmath>
+
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
@@ -27,6 +30,53 @@ TEST(BenchCli, ForwardStream3rTiny) {
   const testing::CliResult bad = testing::RunScal3r({"bench", "forward", "--backbone", "stream3r", "--configs", "huge"}, dir);
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("huge"), std::string::npos) << bad.err;
+  std::filesystem::remove_all(dir);
+}
+
+// A short KITTI 00 stream (../shared/data/trajectories or $SCAL3R_TRAJECTORY_DATA): the unpaced
+// pass, one pass paced by the wall clock, the exact-incremental smoother yardstick.
+TEST(BenchCli, PgoPacedWithSmootherYardstick) {
+  const auto gt = testing::DataDir("SCAL3R_TRAJECTORY_DATA", "data/trajectories") / "KITTI_00_gt.txt";
+  SCAL3R_SKIP_IF_MISSING(gt);
+  const auto dir = testing::MakeTempDir("bench_cli_pgo");
+  const testing::CliResult r = testing::RunScal3r(
+      {"bench", "pgo", "--gt", gt.string(), "--posegraphs", "", "--max-frames", "240", "--fps", "120",
+       "--smoother-every", "40", "--json", (dir / "p.json").string()},
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "p.json"));
+  const auto& s = j["stream"];
+  EXPECT_EQ(s["fps"].get<double>(), 0.0);
+  // 240 frames plus an overlap view after every 10th.
+  EXPECT_EQ(s["frames"].get<int>(), 240 + 24);
+  ASSERT_EQ(j["paced"].size(), 1u);
+  const auto& p = j["paced"][0];
+  EXPECT_EQ(p["fps"].get<double>(), 120.0);
+  EXPECT_EQ(p["frames"], s["frames"]);
+  // Paced, the stream takes at least its duration by the wall clock.
+  EXPECT_GE(p["stream_s"].get<double>(), (264 - 1) / 120.0);
+  // Frames 40, 80, ..., 200 (frame 0 is not sampled; 240 is past the stream).
+  EXPECT_EQ(j["smoother"]["solves"].get<int>(), 5);
+  for (const auto* pass : {&s, &p}) {
+    EXPECT_EQ((*pass)["smoother_samples"].get<int>(), 5);
+    const double ours = (*pass)["ate_online_at_samples_m"].get<double>();
+    const double smoother = (*pass)["ate_smoother_at_samples_m"].get<double>();
+    EXPECT_GT(smoother, 0.0);
+    EXPECT_NEAR((*pass)["online_over_smoother"].get<double>(), ours / smoother, 1e-9);
+    // The online estimates beat chaining, and the smoother, which sees the same factors solved to
+    // convergence, is no worse than chaining either.
+    EXPECT_LT((*pass)["ate_online_m"].get<double>(), (*pass)["ate_chain_m"].get<double>());
+    EXPECT_LT(smoother, (*pass)["ate_chain_m"].get<double>());
+  }
+  // Finalize reaches the batch optimum; the breakdown adds up to at most the batch time.
+  EXPECT_LT(std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) / s["batch_cost"].get<double>(),
+            1e-6);
+  const auto& bd = s["batch_breakdown_s"];
+  const double parts = bd["setup"].get<double>() + bd["linearize"].get<double>() + bd["factorize"].get<double>() +
+                       bd["evaluate"].get<double>();
+  EXPECT_GT(bd["factorize"].get<double>(), 0.0);
+  EXPECT_LE(parts, s["batch_s"].get<double>() * 1.01);
+  EXPECT_NE(r.out.find("120 fps"), std::string::npos) << r.out;
   std::filesystem::remove_all(dir);
 }
 

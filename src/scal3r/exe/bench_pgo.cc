@@ -5,9 +5,11 @@
 #include "scal3r/exe/bench_pgo.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <random>
 #include <set>
+#include <thread>
 
 #include <ceres/ceres.h>
 #include <Eigen/Cholesky>
@@ -190,17 +192,67 @@ double Ate(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigid3d>
   return ComputeApe(ref, est, options).stats.rmse;
 }
 
+// The exact-incremental yardstick (what iSAM2 approximates): at every `every`-th frame, the whole
+// graph received so far solved to convergence, warm-started from the previous solve (new nodes
+// chained from it). Computed offline, after and apart from the timed streams.
+struct SmootherSamples {
+  std::vector<Arrival> sampled;           // the sampled arrivals (for Ate)
+  std::map<node_t, Rigid3d> estimate;     // each sampled node's estimate when it arrived
+  double seconds = 0.0;
+  int solves = 0;
+};
+
+SmootherSamples ExactIncrementalSmoother(const std::vector<Arrival>& arrivals, const std::vector<Rigid3d>& gt,
+                                         int every) {
+  SmootherSamples out;
+  const Timer timer;
+  PoseGraph graph;
+  std::vector<PoseGraphFactor> pending;  // factors whose other node has not arrived
+  PoseGraphOptimizerOptions so;
+  so.function_tolerance = 1e-8;
+  so.max_iterations = 30;
+  for (size_t v = 0; v < arrivals.size(); ++v) {
+    const Arrival& a = arrivals[v];
+    graph.SetNode(a.id, v == 0 ? (gt.empty() ? Rigid3d() : gt[0]) : graph.node(arrivals[v - 1].id) * a.step);
+    pending.insert(pending.end(), a.factors.begin(), a.factors.end());
+    for (auto it = pending.begin(); it != pending.end();) {
+      if (graph.HasNode(it->a) && (it->kind == PoseGraphFactor::Kind::kPrior || graph.HasNode(it->b))) {
+        graph.AddFactor(*it);
+        it = pending.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    if (v > 0 && !a.duplicate && a.gt_index >= 0 && a.gt_index % every == 0) {
+      PoseGraphOptimizer(so).Optimize(&graph, {arrivals.front().id});
+      out.sampled.push_back(a);
+      out.estimate[a.id] = graph.node(a.id);
+      ++out.solves;
+    }
+  }
+  out.seconds = timer.ElapsedSeconds();
+  return out;
+}
+
+// One pass of the stream through the online optimizer. fps > 0: updates are fed at that rate by
+// the wall clock (as the pipeline feeds them between forward passes), so background solves land
+// as they would; 0: as fast as it goes (no solve has time to land).
 nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std::vector<Rigid3d>& gt,
-                                 const BenchPgoOptions& o, int num_loops, int num_outliers) {
+                                 const BenchPgoOptions& o, double fps, const SmootherSamples* smoother,
+                                 int num_loops, int num_outliers) {
   OnlinePoseGraph online{OnlinePoseGraphOptions()};
   std::map<node_t, Rigid3d> initial, online_at_time, chain;
   std::vector<double> update_ms;
   size_t edges = 0;
-  std::vector<std::pair<node_t, Rigid3d>> smoother_samples, online_samples;
   const Timer total;
+  const auto clock_start = std::chrono::steady_clock::now();
   node_t previous = 0;
   for (size_t v = 0; v < arrivals.size(); ++v) {
     const Arrival& a = arrivals[v];
+    if (fps > 0.0) {
+      std::this_thread::sleep_until(clock_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                      std::chrono::duration<double>(static_cast<double>(v) / fps)));
+    }
     const Rigid3d start = v == 0 ? (gt.empty() ? Rigid3d() : gt[0]) : online.Estimate(previous) * a.step;
     chain[a.id] = v == 0 ? start : chain.at(previous) * a.step;
     initial[a.id] = start;
@@ -210,39 +262,15 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
     online_at_time[a.id] = online.Estimate(a.id);
     edges += a.factors.size();
     previous = a.id;
-    if (o.smoother_every > 0 && !a.duplicate && a.gt_index >= 0 && v > 0 &&
-        a.gt_index % o.smoother_every == 0) {
-      // What a full smoother would estimate for this node now: the batch optimum so far.
-      PoseGraph graph = online.ToPoseGraph();
-      PoseGraphOptimizerOptions so;
-      so.function_tolerance = 1e-8;
-      so.max_iterations = 30;
-      PoseGraphOptimizer(so).Optimize(&graph, {arrivals.front().id});
-      smoother_samples.emplace_back(a.id, graph.node(a.id));
-      online_samples.emplace_back(a.id, online.Estimate(a.id));
-    }
   }
   const double stream_s = total.ElapsedSeconds();
+  const int solves_during_stream = online.num_global_solves_applied();
   const Timer finalize_timer;
   const PoseGraphOptimizerSummary final_summary = online.Finalize();
   const double finalize_s = finalize_timer.ElapsedSeconds();
 
-  // Batch solves of the same graph: from the values the nodes were inserted with, and (with a
-  // ground truth) from the true poses, which finds the optimum nearest the truth.
-  PoseGraph batch = online.ToPoseGraph();
-  for (const auto& [id, x] : initial) batch.SetNode(id, x);
-  const PoseGraphOptimizerSummary batch_chain_summary =
-      PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&batch, {arrivals.front().id});
-  PoseGraphOptimizerSummary batch_summary = batch_chain_summary;
-  if (!gt.empty()) {
-    PoseGraph from_gt = online.ToPoseGraph();
-    for (const Arrival& a : arrivals) {
-      if (a.gt_index >= 0) from_gt.SetNode(a.id, gt[static_cast<size_t>(a.gt_index)]);
-    }
-    batch_summary = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&from_gt, {arrivals.front().id});
-  }
-
   nlohmann::ordered_json j;
+  j["fps"] = fps;
   j["frames"] = arrivals.size();
   j["edges"] = edges;
   j["update_ms_median"] = Percentile(update_ms, 0.5);
@@ -254,34 +282,48 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
   j["final_cost"] = final_summary.final_cost;
   j["finalize_iterations"] = final_summary.iterations;
   j["finalize_successful_steps"] = final_summary.successful_steps;
-  j["batch_iterations"] = batch_summary.iterations;
-  j["batch_cost"] = batch_summary.final_cost;
-  j["batch_s"] = batch_summary.seconds;
-  j["batch_converged"] = batch_summary.converged;
   j["finalize_converged"] = final_summary.converged;
-  j["batch_from_insertion_values_cost"] = batch_chain_summary.final_cost;
-  j["batch_cost_is_from"] = gt.empty() ? "insertion values" : "ground-truth poses";
-  j["global_solves_applied"] = online.num_global_solves_applied();
+  j["global_solves_applied"] = solves_during_stream;
   j["loop_edges"] = num_loops;
   j["outlier_edges"] = num_outliers;
+  if (fps == 0.0) {
+    // Batch solves of the same graph (once, with the unpaced pass): from the values the nodes
+    // were inserted with, and (with a ground truth) from the true poses, which finds the optimum
+    // nearest the truth.
+    PoseGraph batch = online.ToPoseGraph();
+    for (const auto& [id, x] : initial) batch.SetNode(id, x);
+    const PoseGraphOptimizerSummary batch_chain_summary =
+        PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&batch, {arrivals.front().id});
+    PoseGraphOptimizerSummary batch_summary = batch_chain_summary;
+    if (!gt.empty()) {
+      PoseGraph from_gt = online.ToPoseGraph();
+      for (const Arrival& a : arrivals) {
+        if (a.gt_index >= 0) from_gt.SetNode(a.id, gt[static_cast<size_t>(a.gt_index)]);
+      }
+      batch_summary = PoseGraphOptimizer(PoseGraphOptimizerOptions()).Optimize(&from_gt, {arrivals.front().id});
+    }
+    j["batch_iterations"] = batch_summary.iterations;
+    j["batch_breakdown_s"] = {{"setup", batch_summary.setup_s}, {"linearize", batch_summary.linearize_s},
+                              {"factorize", batch_summary.factorize_s}, {"evaluate", batch_summary.evaluate_s}};
+    j["batch_ms_per_iteration"] = 1e3 * batch_summary.seconds / std::max(1, batch_summary.iterations);
+    j["batch_cost"] = batch_summary.final_cost;
+    j["batch_s"] = batch_summary.seconds;
+    j["batch_converged"] = batch_summary.converged;
+    j["batch_from_insertion_values_cost"] = batch_chain_summary.final_cost;
+    j["batch_cost_is_from"] = gt.empty() ? "insertion values" : "ground-truth poses";
+    if (!gt.empty()) j["ate_batch_from_insertion_values_m"] = Ate(arrivals, batch.nodes(), gt);
+  }
   if (!gt.empty()) {
     j["ate_online_m"] = Ate(arrivals, online_at_time, gt);
     j["ate_final_m"] = Ate(arrivals, online.estimates(), gt);
     j["ate_chain_m"] = Ate(arrivals, chain, gt);
-    j["ate_batch_from_insertion_values_m"] = Ate(arrivals, batch.nodes(), gt);
-    if (!smoother_samples.empty()) {
-      std::vector<Arrival> sampled;
-      std::map<node_t, Rigid3d> smoother, ours;
-      for (size_t k = 0; k < smoother_samples.size(); ++k) {
-        for (const Arrival& a : arrivals) {
-          if (a.id == smoother_samples[k].first) sampled.push_back(a);
-        }
-        smoother[smoother_samples[k].first] = smoother_samples[k].second;
-        ours[online_samples[k].first] = online_samples[k].second;
-      }
-      j["smoother_samples"] = smoother_samples.size();
-      j["ate_online_at_samples_m"] = Ate(sampled, ours, gt);
-      j["ate_smoother_at_samples_m"] = Ate(sampled, smoother, gt);
+    if (smoother != nullptr && smoother->sampled.size() >= 3) {
+      std::map<node_t, Rigid3d> ours;
+      for (const Arrival& a : smoother->sampled) ours[a.id] = online_at_time.at(a.id);
+      j["smoother_samples"] = smoother->sampled.size();
+      j["ate_online_at_samples_m"] = Ate(smoother->sampled, ours, gt);
+      j["ate_smoother_at_samples_m"] = Ate(smoother->sampled, smoother->estimate, gt);
+      j["online_over_smoother"] = j["ate_online_at_samples_m"].get<double>() / j["ate_smoother_at_samples_m"].get<double>();
     }
   }
   return j;
@@ -365,9 +407,28 @@ int BenchPgo(const BenchPgoOptions& o) {
     arrivals = ArrivalsFromG2o(ReadG2o(o.stream), gt.size());
   } else {
     SCAL3R_THROW_CHECK(!gt.empty()) << "no ground truth trajectory for the stream (--gt)";
+    if (o.max_frames > 0 && gt.size() > static_cast<size_t>(o.max_frames)) gt.resize(static_cast<size_t>(o.max_frames));
     arrivals = GenerateStream(gt, o, &loops, &outliers);
   }
-  if (!o.skip_stream) json["stream"] = RunStream(arrivals, gt, o, loops, outliers);
+  if (!o.skip_stream) {
+    SmootherSamples smoother;
+    if (o.smoother_every > 0 && !gt.empty()) {
+      std::printf("scal3r bench pgo: the exact-incremental smoother every %d frames ...\n", o.smoother_every);
+      std::fflush(stdout);
+      smoother = ExactIncrementalSmoother(arrivals, gt, o.smoother_every);
+      json["smoother"] = {{"every", o.smoother_every}, {"solves", smoother.solves}, {"seconds", smoother.seconds},
+                          {"what", "at every N-th frame the whole graph so far solved to convergence (LM, function "
+                                   "tolerance 1e-8, <= 30 iterations), warm-started; offline"}};
+    }
+    const SmootherSamples* samples = smoother.solves > 0 ? &smoother : nullptr;
+    json["stream"] = RunStream(arrivals, gt, o, 0.0, samples, loops, outliers);
+    for (const double fps : o.fps) {
+      std::printf("scal3r bench pgo: the stream paced at %g frames/s (%.0f s) ...\n", fps,
+                  static_cast<double>(arrivals.size()) / fps);
+      std::fflush(stdout);
+      json["paced"].push_back(RunStream(arrivals, gt, o, fps, samples, loops, outliers));
+    }
+  }
   if (!o.skip_stream && !o.write_g2o.empty() && o.stream.empty()) {
     std::map<node_t, Rigid3d> initial;
     // Chained initial values from the measurements alone (what a replay starts from).
@@ -379,34 +440,50 @@ int BenchPgo(const BenchPgoOptions& o) {
     WriteG2o(o.write_g2o, ToG2o(arrivals, initial));
   }
   if (!o.skip_stream) {
-  const auto& s = json["stream"];
-  std::printf("scal3r bench pgo: %s\n", o.stream.empty() ? ("stream from " + o.gt).c_str() : o.stream.c_str());
-  std::printf("  %d views, %d edges (%d loop, %d outliers), K = %d\n", s["frames"].get<int>(),
-              s["edges"].get<int>(), loops, outliers, o.k);
-  std::printf("  update latency  median %.3f ms  p99 %.3f ms  max %.1f ms; total %.2f s (stream %.2f s, "
-              "finalize %.2f s); %d background solves applied\n",
-              s["update_ms_median"].get<double>(), s["update_ms_p99"].get<double>(),
-              s["update_ms_max"].get<double>(), s["total_s"].get<double>(),
-              s["stream_s"].get<double>(), s["finalize_s"].get<double>(),
-              s["global_solves_applied"].get<int>());
-  std::printf("  final cost %.10g  batch optimum %.10g  (relative difference %.2e, batch solve %.2f s; "
-              "the batch starts from the ground truth when one is given)\n",
-              s["final_cost"].get<double>(), s["batch_cost"].get<double>(),
-              std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) /
-                  s["batch_cost"].get<double>(),
-              s["batch_s"].get<double>());
-  if (s.contains("ate_online_m")) {
-    std::printf("  ATE (SE3-aligned RMSE): chain %.3f m, online %.3f m (%.4f x chain), final %.3f m, "
-                "batch from the insertion values %.3f m\n",
-                s["ate_chain_m"].get<double>(), s["ate_online_m"].get<double>(),
-                s["ate_online_m"].get<double>() / s["ate_chain_m"].get<double>(),
-                s["ate_final_m"].get<double>(), s["ate_batch_from_insertion_values_m"].get<double>());
-    if (s.contains("ate_smoother_at_samples_m")) {
-      std::printf("  at %d sampled frames: online %.3f m, full smoother %.3f m\n",
-                  s["smoother_samples"].get<int>(), s["ate_online_at_samples_m"].get<double>(),
+    const auto& s = json["stream"];
+    std::printf("scal3r bench pgo: %s\n", o.stream.empty() ? ("stream from " + o.gt).c_str() : o.stream.c_str());
+    std::printf("  %d views, %d edges (%d loop, %d outliers), K = %d\n", s["frames"].get<int>(),
+                s["edges"].get<int>(), loops, outliers, o.k);
+    std::printf("  final cost %.10g  batch optimum %.10g  (relative difference %.2e, batch solve %.2f s, %d "
+                "iterations; the batch starts from the ground truth when one is given)\n",
+                s["final_cost"].get<double>(), s["batch_cost"].get<double>(),
+                std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) /
+                    s["batch_cost"].get<double>(),
+                s["batch_s"].get<double>(), s["batch_iterations"].get<int>());
+    const auto& bd = s["batch_breakdown_s"];
+    std::printf("  batch step: %.1f ms per LM iteration (setup %.3f s once; per iteration: linearize + assemble "
+                "%.1f ms, factorize + solve %.1f ms, retract + cost %.1f ms)\n",
+                s["batch_ms_per_iteration"].get<double>(), bd["setup"].get<double>(),
+                1e3 * bd["linearize"].get<double>() / std::max(1, s["batch_iterations"].get<int>()),
+                1e3 * bd["factorize"].get<double>() / std::max(1, s["batch_iterations"].get<int>()),
+                1e3 * bd["evaluate"].get<double>() / std::max(1, s["batch_iterations"].get<int>()));
+    if (s.contains("ate_online_m")) {
+      std::printf("  ATE (SE3-aligned RMSE): chain %.3f m, final %.3f m, batch from the insertion values %.3f m\n",
+                  s["ate_chain_m"].get<double>(), s["ate_final_m"].get<double>(),
+                  s["ate_batch_from_insertion_values_m"].get<double>());
+    }
+    if (json.contains("smoother")) {
+      std::printf("  exact-incremental smoother: %d solves (every %d frames, offline, %.1f s), ATE at those "
+                  "frames %.3f m\n",
+                  json["smoother"]["solves"].get<int>(), o.smoother_every, json["smoother"]["seconds"].get<double>(),
                   s["ate_smoother_at_samples_m"].get<double>());
     }
-  }
+    std::printf("  %-9s %13s %13s %10s %12s %10s %10s %8s %11s\n", "pacing", "online ATE m", "at samples m",
+                "/ smoother", "median ms", "p99 ms", "max ms", "solves", "finalize s");
+    std::vector<const nlohmann::ordered_json*> rows = {&s};
+    if (json.contains("paced")) {
+      for (const auto& p : json["paced"]) rows.push_back(&p);
+    }
+    for (const nlohmann::ordered_json* r : rows) {
+      const double fps = (*r)["fps"].get<double>();
+      char pacing[32];
+      std::snprintf(pacing, sizeof(pacing), fps > 0 ? "%g fps" : "unpaced", fps);
+      std::printf("  %-9s %13.3f %13.3f %10.3f %12.3f %10.3f %10.1f %8d %11.2f\n", pacing,
+                  r->value("ate_online_m", -1.0), r->value("ate_online_at_samples_m", -1.0),
+                  r->value("online_over_smoother", -1.0), (*r)["update_ms_median"].get<double>(),
+                  (*r)["update_ms_p99"].get<double>(), (*r)["update_ms_max"].get<double>(),
+                  (*r)["global_solves_applied"].get<int>(), (*r)["finalize_s"].get<double>());
+    }
   }
   if (!o.posegraphs.empty() && std::filesystem::exists(o.posegraphs)) {
     std::printf("  %-16s %16s %9s %16s %9s %8s\n", "graph", "ours_cost", "ours_s", "ceres_cost",

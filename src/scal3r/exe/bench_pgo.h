@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace scal3r {
 
@@ -18,7 +19,11 @@ struct BenchPgoOptions {
   int loop_min_gap = 200;
   int loop_every = 10;    // at most one loop edge per this many frames
   uint32_t seed = 7;
-  int smoother_every = 0;  // > 0: compare with a full smoother every this many frames
+  // > 0: the exact-incremental yardstick, the whole graph so far solved to convergence at every
+  // this many frames (offline, after the timed streams' generation, apart from them).
+  int smoother_every = 0;
+  std::vector<double> fps;  // also run the stream paced at these frame rates (wall clock)
+  int max_frames = 0;       // > 0: the generated stream's first frames only
   bool skip_stream = false;  // only the g2o graphs
   std::string json;
 };
