@@ -235,6 +235,7 @@ template <typename Solver>
 PoseGraphOptimizerSummary RunLm(Problem* p, Solver* solver, const PoseGraphOptimizerOptions& o,
                                 PoseGraphOptimizerSummary summary) {
   double cost = summary.initial_cost;
+  summary.cost_history.push_back(cost);
   double lambda = o.initial_lambda;
   double nu = 2.0;
   Eigen::VectorXd g, delta;
@@ -253,6 +254,7 @@ PoseGraphOptimizerSummary RunLm(Problem* p, Solver* solver, const PoseGraphOptim
       }
     }
     ++summary.iterations;
+    summary.cost_history.push_back(cost);  // replaced by the new cost if the step is taken
     const Timer solve_timer;
     const bool solved = solver->Solve(lambda, g, &delta);
     summary.factorize_s += solve_timer.ElapsedSeconds();
@@ -287,6 +289,7 @@ PoseGraphOptimizerSummary RunLm(Problem* p, Solver* solver, const PoseGraphOptim
       nu = 2.0;
       const double relative = actual / std::max(cost, std::numeric_limits<double>::min());
       cost = new_cost;
+      summary.cost_history.back() = cost;
       rebuild = true;
       if (relative <= o.function_tolerance) {
         summary.converged = true;

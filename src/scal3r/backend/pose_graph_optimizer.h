@@ -40,6 +40,8 @@ struct PoseGraphOptimizerSummary {
   // (once per solve); linearisation and assembly of the normal equations; damping, numeric
   // factorisation and solve; retraction and the cost of a trial step.
   double setup_s = 0.0, linearize_s = 0.0, factorize_s = 0.0, evaluate_s = 0.0;
+  // The cost before the first iteration and after each one (a rejected step repeats the cost).
+  std::vector<double> cost_history;
   std::string message;
 };
 

@@ -66,6 +66,20 @@ TEST(PoseGraphOptimizer, NoisyGraphReachesAStationaryPoint) {
   options.dense_max_nodes = 1000;
   const auto d = PoseGraphOptimizer(options).Optimize(&dense, {0});
   EXPECT_NEAR(s.final_cost, d.final_cost, 1e-9 * d.final_cost);
+  // The cost history: the initial cost, one entry per iteration, never rising, the final cost
+  // last; and the time split covers no more than the solve.
+  for (const auto* summary : {&s, &d}) {
+    ASSERT_EQ(summary->cost_history.size(), static_cast<size_t>(summary->iterations) + 1);
+    EXPECT_EQ(summary->cost_history.front(), summary->initial_cost);
+    EXPECT_EQ(summary->cost_history.back(), summary->final_cost);
+    for (size_t k = 1; k < summary->cost_history.size(); ++k) {
+      EXPECT_LE(summary->cost_history[k], summary->cost_history[k - 1]);
+    }
+    EXPECT_GT(summary->factorize_s, 0.0);
+    EXPECT_LE(summary->setup_s + summary->linearize_s + summary->factorize_s + summary->evaluate_s,
+              summary->seconds);
+  }
+  EXPECT_GT(s.initial_cost, s.final_cost);
   // Any small move of a free node raises the cost.
   for (node_t id : {5, 17, 39}) {
     for (int k = 0; k < 6; ++k) {

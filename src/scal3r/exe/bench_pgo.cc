@@ -192,6 +192,14 @@ double Ate(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigid3d>
   return ComputeApe(ref, est, options).stats.rmse;
 }
 
+// The first iteration after which `history` is within `relative` of `best` (-1: never).
+int IterationsToWithin(const std::vector<double>& history, double best, double relative) {
+  for (size_t k = 0; k < history.size(); ++k) {
+    if (history[k] - best <= relative * std::abs(best)) return static_cast<int>(k);
+  }
+  return -1;
+}
+
 // The exact-incremental yardstick (what iSAM2 approximates): at every `every`-th frame, the whole
 // graph received so far solved to convergence, warm-started from the previous solve (new nodes
 // chained from it). Computed offline, after and apart from the timed streams.
@@ -306,6 +314,11 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
     j["batch_breakdown_s"] = {{"setup", batch_summary.setup_s}, {"linearize", batch_summary.linearize_s},
                               {"factorize", batch_summary.factorize_s}, {"evaluate", batch_summary.evaluate_s}};
     j["batch_ms_per_iteration"] = 1e3 * batch_summary.seconds / std::max(1, batch_summary.iterations);
+    // How fast Finalize gets there: iterations until its cost is within 1e-6 / 1e-8 of the best
+    // cost known (the batch optimum from the ground truth, or Finalize's own end).
+    const double best = std::min(batch_summary.final_cost, final_summary.final_cost);
+    j["finalize_iterations_to_1e-6"] = IterationsToWithin(final_summary.cost_history, best, 1e-6);
+    j["finalize_iterations_to_1e-8"] = IterationsToWithin(final_summary.cost_history, best, 1e-8);
     j["batch_cost"] = batch_summary.final_cost;
     j["batch_s"] = batch_summary.seconds;
     j["batch_converged"] = batch_summary.converged;
@@ -450,6 +463,9 @@ int BenchPgo(const BenchPgoOptions& o) {
                 std::abs(s["final_cost"].get<double>() - s["batch_cost"].get<double>()) /
                     s["batch_cost"].get<double>(),
                 s["batch_s"].get<double>(), s["batch_iterations"].get<int>());
+    std::printf("  finalize: %d iterations in %.2f s; within 1e-6 of the optimum after %d, within 1e-8 after %d\n",
+                s["finalize_iterations"].get<int>(), s["finalize_s"].get<double>(),
+                s["finalize_iterations_to_1e-6"].get<int>(), s["finalize_iterations_to_1e-8"].get<int>());
     const auto& bd = s["batch_breakdown_s"];
     std::printf("  batch step: %.1f ms per LM iteration (setup %.3f s once; per iteration: linearize + assemble "
                 "%.1f ms, factorize + solve %.1f ms, retract + cost %.1f ms)\n",
