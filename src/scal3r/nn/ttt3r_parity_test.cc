@@ -196,7 +196,10 @@ TEST_F(Ttt3rParity, ReplaysEveryRecordedRun) {
       ++expected;
     }
     EXPECT_EQ(compared, expected);
-    EXPECT_GT(compared, 9 * 10);
+    // The rule's own outputs are among them (from the second view on).
+    EXPECT_EQ(ref_.count(run.prefix + "v1.ttt3r_weight"), 1u);
+    EXPECT_EQ(ref_.count(run.prefix + "v1.ttt3r_signal"), 1u);
+    EXPECT_GT(compared, 0);
   }
 }
 
