@@ -186,6 +186,8 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--fps", pgo_options.fps, "Also feed the stream at these camera rates by the wall clock "
                   "(comma-separated, e.g. 5,15,30), as the pipeline does between forward passes")
       ->delimiter(',')->check(CLI::PositiveNumber);
+  bool no_ceres = false;
+  pgo->add_flag("--no-ceres-stream", no_ceres, "Skip solving the stream's graph with ours and Ceres (Huber)");
   pgo->add_option("--max-frames", pgo_options.max_frames, "Only the first N frames of the generated stream (0: all)")
       ->check(CLI::NonNegativeNumber);
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
@@ -219,7 +221,10 @@ int RunBench(int argc, char** argv) {
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   if (synth->parsed()) return RunGuarded([&] { return BenchSynth(synth_options); });
   if (loop->parsed()) return RunGuarded([&] { return BenchLoop(loop_options); });
-  if (pgo->parsed()) return RunGuarded([&] { return BenchPgo(pgo_options); });
+  if (pgo->parsed()) {
+    pgo_options.compare_ceres = !no_ceres;
+    return RunGuarded([&] { return BenchPgo(pgo_options); });
+  }
   if (forward->parsed()) return RunGuarded([&] { return BenchForward(forward_options); });
   if (train_cmd->parsed()) return RunGuarded([&] { return BenchTrain(train_options); });
   return RunGuarded([&] { return BenchCheckpoint(size_gib, dir, keep, json); });

@@ -77,6 +77,11 @@ TEST(BenchCli, PgoPacedWithSmootherYardstick) {
   EXPECT_GT(bd["factorize"].get<double>(), 0.0);
   EXPECT_LE(parts, s["batch_s"].get<double>() * 1.01);
   EXPECT_NE(r.out.find("120 fps"), std::string::npos) << r.out;
+  // The stream's graph with Huber, solved by ours and by Ceres: the same optimum.
+  const auto& c = j["stream_graph_vs_ceres"];
+  EXPECT_GT(c["ours_iterations"].get<int>(), 0);
+  EXPECT_GT(c["ceres_iterations"].get<int>(), 0);
+  EXPECT_NEAR(c["ours_cost"].get<double>(), c["ceres_cost"].get<double>(), 1e-5 * c["ceres_cost"].get<double>());
   std::filesystem::remove_all(dir);
 }
 

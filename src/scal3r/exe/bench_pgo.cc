@@ -366,7 +366,14 @@ struct CeresEdgeError {
   Matrix6d W;
 };
 
-std::pair<double, double> SolveWithCeres(const G2oGraph& g2o) {
+struct CeresResult {
+  double cost = 0.0, seconds = 0.0;
+  int iterations = 0;
+};
+
+// Ceres with SPARSE_NORMAL_CHOLESKY (SuiteSparse) on the g2o graph; huber: Ceres' HuberLoss(1.345)
+// on every edge, which is gtsam's Huber on the whitened norm (1/2 u^2, then k u - k^2 / 2).
+CeresResult SolveWithCeres(const G2oGraph& g2o, bool huber = false) {
   std::map<node_t, Eigen::Vector3d> p;
   std::map<node_t, Eigen::Quaterniond> q;
   for (const G2oVertex& v : g2o.vertices) {
@@ -379,7 +386,8 @@ std::pair<double, double> SolveWithCeres(const G2oGraph& g2o) {
     const Matrix6d W = Eigen::LLT<Matrix6d>(e.information).matrixL().transpose();
     problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<CeresEdgeError, 6, 3, 4, 3, 4>(new CeresEdgeError(e.a_from_b, W)),
-        nullptr, p[e.a].data(), q[e.a].coeffs().data(), p[e.b].data(), q[e.b].coeffs().data());
+        huber ? new ceres::HuberLoss(RobustKernel::Huber().k) : nullptr, p[e.a].data(), q[e.a].coeffs().data(),
+        p[e.b].data(), q[e.b].coeffs().data());
     problem.SetManifold(q[e.a].coeffs().data(), manifold);
     problem.SetManifold(q[e.b].coeffs().data(), manifold);
   }
@@ -399,7 +407,7 @@ std::pair<double, double> SolveWithCeres(const G2oGraph& g2o) {
   ceres::Solver::Summary summary;
   const Timer timer;
   ceres::Solve(options, &problem, &summary);
-  return {summary.final_cost, timer.ElapsedSeconds()};
+  return {summary.final_cost, timer.ElapsedSeconds(), static_cast<int>(summary.iterations.size()) - 1};
 }
 
 }  // namespace
@@ -452,6 +460,32 @@ int BenchPgo(const BenchPgoOptions& o) {
     }
     WriteG2o(o.write_g2o, ToG2o(arrivals, initial));
   }
+  if (!o.skip_stream && o.compare_ceres) {
+    // The stream's graph in the g2o form (Ceres' residual) with Huber on every edge, from the
+    // chained insertion values, solved by ours and by Ceres with the same stopping rules.
+    std::map<node_t, Rigid3d> initial;
+    Rigid3d x = gt.empty() ? Rigid3d() : gt[0];
+    for (size_t v = 0; v < arrivals.size(); ++v) {
+      if (v > 0) x = x * arrivals[v].step;
+      initial[arrivals[v].id] = x;
+    }
+    const G2oGraph g2o = ToG2o(arrivals, initial);
+    G2oPoseGraphOptions go;
+    go.robust = RobustKernel::Huber();
+    PoseGraph graph = PoseGraphFromG2o(g2o, go);
+    PoseGraphOptimizerOptions same;
+    same.max_iterations = 200;
+    same.function_tolerance = 1e-6;
+    same.gradient_tolerance = 1e-10;
+    same.parameter_tolerance = 1e-8;
+    std::printf("scal3r bench pgo: the stream's graph with Huber, ours and Ceres ...\n");
+    std::fflush(stdout);
+    const auto ours = PoseGraphOptimizer(same).Optimize(&graph, {LowestVertexId(g2o)});
+    const CeresResult ceres = SolveWithCeres(g2o, /*huber=*/true);
+    json["stream_graph_vs_ceres"] = {
+        {"ours_cost", ours.final_cost}, {"ours_s", ours.seconds}, {"ours_iterations", ours.iterations},
+        {"ceres_cost", ceres.cost}, {"ceres_s", ceres.seconds}, {"ceres_iterations", ceres.iterations}};
+  }
   if (!o.skip_stream) {
     const auto& s = json["stream"];
     std::printf("scal3r bench pgo: %s\n", o.stream.empty() ? ("stream from " + o.gt).c_str() : o.stream.c_str());
@@ -483,6 +517,16 @@ int BenchPgo(const BenchPgoOptions& o) {
                   "frames %.3f m\n",
                   json["smoother"]["solves"].get<int>(), o.smoother_every, json["smoother"]["seconds"].get<double>(),
                   s["ate_smoother_at_samples_m"].get<double>());
+    }
+    if (json.contains("stream_graph_vs_ceres")) {
+      const auto& c = json["stream_graph_vs_ceres"];
+      std::printf("  the stream's graph (g2o residual, Huber), same stopping rules: ours cost %.10g in %.2f s (%d "
+                  "iterations, %.1f ms each), Ceres cost %.10g in %.2f s (%d iterations, %.1f ms each): %.2fx\n",
+                  c["ours_cost"].get<double>(), c["ours_s"].get<double>(), c["ours_iterations"].get<int>(),
+                  1e3 * c["ours_s"].get<double>() / std::max(1, c["ours_iterations"].get<int>()),
+                  c["ceres_cost"].get<double>(), c["ceres_s"].get<double>(), c["ceres_iterations"].get<int>(),
+                  1e3 * c["ceres_s"].get<double>() / std::max(1, c["ceres_iterations"].get<int>()),
+                  c["ceres_s"].get<double>() / c["ours_s"].get<double>());
     }
     std::printf("  %-9s %13s %13s %10s %12s %10s %10s %8s %11s\n", "pacing", "online ATE m", "at samples m",
                 "/ smoother", "median ms", "p99 ms", "max ms", "solves", "finalize s");
@@ -519,7 +563,8 @@ int BenchPgo(const BenchPgoOptions& o) {
       same.gradient_tolerance = 1e-10;
       same.parameter_tolerance = 1e-8;
       const auto ours = PoseGraphOptimizer(same).Optimize(&graph, {LowestVertexId(g2o)});
-      const auto [ceres_cost, ceres_s] = SolveWithCeres(g2o);
+      const CeresResult ceres = SolveWithCeres(g2o);
+      const double ceres_cost = ceres.cost, ceres_s = ceres.seconds;
       const std::string name = file.stem().string();
       std::printf("  %-16s %16.10g %9.3f %16.10g %9.3f %7.2fx\n", name.c_str(), ours.final_cost,
                   ours.seconds, ceres_cost, ceres_s, ceres_s / ours.seconds);

@@ -24,6 +24,7 @@ struct BenchPgoOptions {
   int smoother_every = 0;
   std::vector<double> fps;  // also run the stream paced at these frame rates (wall clock)
   int max_frames = 0;       // > 0: the generated stream's first frames only
+  bool compare_ceres = true;  // also solve the stream's graph (g2o form, Huber) with ours and Ceres
   bool skip_stream = false;  // only the g2o graphs
   std::string json;
 };
