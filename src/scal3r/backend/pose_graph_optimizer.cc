@@ -136,13 +136,19 @@ class SparseSolver {
     H_.setFromTriplets(triplets.begin(), triplets.end());
     H_.makeCompressed();
     FindDiagonal();
-    // Per factor and slot, the offsets of the block's six columns' first entries.
+    // Per factor and slot (as Linearize numbers them), the offsets of the block's six columns'
+    // first entries.
     offsets_.assign(p.factors.size() * 3 * 6, -1);
-    Eigen::VectorXd g;
-    Linearize(p, &g, [&](size_t k, int slot, int i, int j, const Matrix6d&) {
-      int* out = &offsets_[(k * 3 + static_cast<size_t>(slot)) * 6];
-      for (int c = 0; c < 6; ++c) out[c] = Find(i == j ? 6 * i + c : 6 * i, 6 * j + c);
-    });
+    for (size_t k = 0; k < p.factors.size(); ++k) {
+      const auto set = [&](int slot, int i, int j) {
+        int* out = &offsets_[(k * 3 + static_cast<size_t>(slot)) * 6];
+        for (int c = 0; c < 6; ++c) out[c] = Find(i == j ? 6 * i + c : 6 * i, 6 * j + c);
+      };
+      const int a = p.factors[k].a, b = p.factors[k].b;
+      if (a >= 0) set(0, a, a);
+      if (b >= 0) set(1, b, b);
+      if (a >= 0 && b >= 0 && a != b) set(2, std::max(a, b), std::min(a, b));
+    }
     solver_.analyzePattern(H_);
   }
 

@@ -342,6 +342,29 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
   return j;
 }
 
+// Each node's value chained from the first ground-truth pose (identity without one) by the
+// measured steps alone: what a replay of the stream starts from.
+std::map<node_t, Rigid3d> ChainedValues(const std::vector<Arrival>& arrivals, const std::vector<Rigid3d>& gt) {
+  std::map<node_t, Rigid3d> values;
+  Rigid3d x = gt.empty() ? Rigid3d() : gt[0];
+  for (size_t v = 0; v < arrivals.size(); ++v) {
+    if (v > 0) x = x * arrivals[v].step;
+    values[arrivals[v].id] = x;
+  }
+  return values;
+}
+
+// The stopping rules of both solvers in every comparison with Ceres (200 iterations, function
+// 1e-6, gradient 1e-10, parameter 1e-8).
+PoseGraphOptimizerOptions CeresStoppingRules() {
+  PoseGraphOptimizerOptions o;
+  o.max_iterations = 200;
+  o.function_tolerance = 1e-6;
+  o.gradient_tolerance = 1e-10;
+  o.parameter_tolerance = 1e-8;
+  return o;
+}
+
 // Ceres' pose_graph_3d residual with W = L^T (correct weighting), written from its definition.
 struct CeresEdgeError {
   CeresEdgeError(const Rigid3d& a_from_b, const Matrix6d& W)
@@ -395,12 +418,13 @@ CeresResult SolveWithCeres(const G2oGraph& g2o, bool huber = false) {
   problem.SetParameterBlockConstant(p[fixed].data());
   problem.SetParameterBlockConstant(q[fixed].coeffs().data());
   ceres::Solver::Options options;
-  options.max_num_iterations = 200;
+  const PoseGraphOptimizerOptions rules = CeresStoppingRules();
+  options.max_num_iterations = rules.max_iterations;
   options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   options.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  options.function_tolerance = 1e-6;
-  options.gradient_tolerance = 1e-10;
-  options.parameter_tolerance = 1e-8;
+  options.function_tolerance = rules.function_tolerance;
+  options.gradient_tolerance = rules.gradient_tolerance;
+  options.parameter_tolerance = rules.parameter_tolerance;
   options.initial_trust_region_radius = 1e4;
   options.num_threads = 1;
   options.logging_type = ceres::SILENT;
@@ -451,36 +475,18 @@ int BenchPgo(const BenchPgoOptions& o) {
     }
   }
   if (!o.skip_stream && !o.write_g2o.empty() && o.stream.empty()) {
-    std::map<node_t, Rigid3d> initial;
-    // Chained initial values from the measurements alone (what a replay starts from).
-    Rigid3d x = gt[0];
-    for (size_t v = 0; v < arrivals.size(); ++v) {
-      if (v > 0) x = x * arrivals[v].step;
-      initial[arrivals[v].id] = x;
-    }
-    WriteG2o(o.write_g2o, ToG2o(arrivals, initial));
+    WriteG2o(o.write_g2o, ToG2o(arrivals, ChainedValues(arrivals, gt)));
   }
   if (!o.skip_stream && o.compare_ceres) {
     // The stream's graph in the g2o form (Ceres' residual) with Huber on every edge, from the
     // chained insertion values, solved by ours and by Ceres with the same stopping rules.
-    std::map<node_t, Rigid3d> initial;
-    Rigid3d x = gt.empty() ? Rigid3d() : gt[0];
-    for (size_t v = 0; v < arrivals.size(); ++v) {
-      if (v > 0) x = x * arrivals[v].step;
-      initial[arrivals[v].id] = x;
-    }
-    const G2oGraph g2o = ToG2o(arrivals, initial);
+    const G2oGraph g2o = ToG2o(arrivals, ChainedValues(arrivals, gt));
     G2oPoseGraphOptions go;
     go.robust = RobustKernel::Huber();
     PoseGraph graph = PoseGraphFromG2o(g2o, go);
-    PoseGraphOptimizerOptions same;
-    same.max_iterations = 200;
-    same.function_tolerance = 1e-6;
-    same.gradient_tolerance = 1e-10;
-    same.parameter_tolerance = 1e-8;
     std::printf("scal3r bench pgo: the stream's graph with Huber, ours and Ceres ...\n");
     std::fflush(stdout);
-    const auto ours = PoseGraphOptimizer(same).Optimize(&graph, {LowestVertexId(g2o)});
+    const auto ours = PoseGraphOptimizer(CeresStoppingRules()).Optimize(&graph, {LowestVertexId(g2o)});
     const CeresResult ceres = SolveWithCeres(g2o, /*huber=*/true);
     json["stream_graph_vs_ceres"] = {
         {"ours_cost", ours.final_cost}, {"ours_s", ours.seconds}, {"ours_iterations", ours.iterations},
@@ -556,13 +562,7 @@ int BenchPgo(const BenchPgoOptions& o) {
     for (const auto& file : files) {
       const G2oGraph g2o = ReadG2o(file);
       PoseGraph graph = PoseGraphFromG2o(g2o, G2oPoseGraphOptions());
-      // The stopping rules Ceres is given (function 1e-6, gradient 1e-10, parameter 1e-8).
-      PoseGraphOptimizerOptions same;
-      same.max_iterations = 200;
-      same.function_tolerance = 1e-6;
-      same.gradient_tolerance = 1e-10;
-      same.parameter_tolerance = 1e-8;
-      const auto ours = PoseGraphOptimizer(same).Optimize(&graph, {LowestVertexId(g2o)});
+      const auto ours = PoseGraphOptimizer(CeresStoppingRules()).Optimize(&graph, {LowestVertexId(g2o)});
       const CeresResult ceres = SolveWithCeres(g2o);
       const double ceres_cost = ceres.cost, ceres_s = ceres.seconds;
       const std::string name = file.stem().string();

@@ -34,6 +34,7 @@ struct Variant {
 
 struct VariantResult {
   std::string name, description;
+  bool ttt3r = false;
   bool ran = false;
   std::string skipped_why;
   double ate = 0.0, rpe_trans = 0.0, rpe_rot_deg = 0.0, fps = 0.0;
@@ -134,6 +135,7 @@ int RunDemo(int argc, char** argv) {
       VariantResult r;
       r.name = v.name;
       r.description = v.description;
+      r.ttt3r = v.ttt3r;
       if (v.loops && loop_weights.empty()) {
         r.skipped_why = "no loop model (--loop-weights)";
         results.push_back(r);
@@ -189,7 +191,7 @@ int RunDemo(int argc, char** argv) {
       }
       table += row;
       nlohmann::ordered_json j = {{"name", r.name}, {"description", r.description}, {"ran", r.ran},
-                                  {"state_update", r.name.find("_ttt3r") != std::string::npos ? "ttt3r" : "cut3r"}};
+                                  {"state_update", r.ttt3r ? "ttt3r" : "cut3r"}};
       if (r.ran) {
         j["ate_rmse"] = r.ate;
         j["ate_over_global_anchor"] = anchor > 0 ? r.ate / anchor : 0.0;

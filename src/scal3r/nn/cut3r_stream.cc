@@ -30,16 +30,18 @@ Cut3rFrameOutput Cut3rStream::Step(const torch::Tensor& image,
   pending_state_ = out.new_state;
   pending_memory_ = out.new_mem;
   if (ttt3r) {
+    torch::Tensor logit;  // [B, S] before the bias
     if (rule.mode == Ttt3rMode::kAttn) {
       out.ttt3r_signal = out.state_attention;
+      logit = out.ttt3r_signal;
     } else {
       // How far each token moved: 1 - cos over the channels, state = the state entering the view.
       const torch::Tensor cosine = torch::cosine_similarity(out.new_state.to(torch::kFloat32),
                                                             state_.to(torch::kFloat32), -1, 1e-8);
       out.ttt3r_signal = 1 - cosine;
+      logit = out.ttt3r_signal * rule.scale;
     }
-    const torch::Tensor scaled = rule.mode == Ttt3rMode::kDelta ? out.ttt3r_signal * rule.scale : out.ttt3r_signal;
-    out.ttt3r_weight = torch::sigmoid(scaled + rule.bias);  // [B, S]
+    out.ttt3r_weight = torch::sigmoid(logit + rule.bias);  // [B, S]
     const torch::Tensor m = out.ttt3r_weight.unsqueeze(-1).to(out.new_state.scalar_type());
     pending_state_ = out.new_state * m + state_ * (1 - m);
   } else if (rule.ttt3r()) {

@@ -20,6 +20,7 @@
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/cut3r_replay_testing.h"
 #include "scal3r/nn/tensor_testing.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
@@ -30,7 +31,9 @@ namespace nn {
 namespace {
 
 using testing::ExpectClose;
-using TensorMap = std::map<std::string, torch::Tensor>;
+using testing::ReplayCut3rSequence;
+using testing::ReplayResult;
+using testing::TensorMap;
 
 std::filesystem::path FixtureDir() { return testing::DataDir("SCAL3R_TTT3R_FIXTURE", "fixtures/cut3r_tiny_ttt3r"); }
 
@@ -60,102 +63,6 @@ std::vector<RecordedRun> RecordedRuns(const nlohmann::json& config) {
   return runs;
 }
 
-struct ReplayResult {
-  std::vector<torch::Tensor> states;  // per view, after the update and the reset [S, D]
-  std::vector<Cut3rFrameOutput> outputs;
-};
-
-// Replays the fixture's sequence through a Cut3rStream with `update`, comparing every per-view key
-// under `prefix` when `ref` is given; *compared counts the keys compared.
-ReplayResult Replay(const LoadedCut3r& loaded, const TensorMap& seq, const StateUpdateOptions& update,
-                    const TensorMap* ref, const std::string& prefix, int* compared) {
-  constexpr double kOutAtol = 1e-4, kTokAtol = 2e-4, kRtol = 1e-4;
-  Cut3rStreamOptions options;
-  options.record_intermediates = true;
-  options.state_update = update;
-  Cut3rStream stream(loaded.model, options);
-  const torch::Tensor frames = seq.at("frames");
-  ReplayResult result;
-  std::vector<torch::Tensor> camera_tokens;
-  for (int64_t i = 0; i < frames.size(0); ++i) {
-    SCOPED_TRACE(prefix + "view " + std::to_string(i));
-    const std::string v = prefix + "v" + std::to_string(i) + ".";
-    std::vector<torch::Tensor> refs;
-    std::vector<int64_t> ref_ids;
-    for (int64_t k = 0; k < seq.at("num_refs")[i].item<int64_t>(); ++k) {
-      const int64_t r = seq.at("refs_padded")[i][k].item<int64_t>();
-      EXPECT_TRUE(r >= 0 && r < i) << "reference " << r;
-      refs.push_back(camera_tokens.at(static_cast<size_t>(r)));
-      ref_ids.push_back(r);
-    }
-    const bool reset = seq.at("reset")[i].item<bool>();
-    const bool updates = seq.at("update")[i].item<bool>() && seq.at("img_mask")[i].item<bool>();
-    const torch::Tensor state_in = stream.state();
-    Cut3rFrameOutput out = stream.Step(frames[i], refs, reset);
-    if (updates) {
-      stream.Commit();
-    } else {
-      stream.Discard();
-    }
-    if (reset) stream.Reset();
-    camera_tokens.push_back(out.camera_token);
-    result.states.push_back(stream.state().squeeze(0));
-    if (ref == nullptr) {
-      result.outputs.push_back(out);
-      continue;
-    }
-    const auto check = [&](const std::string& key, const torch::Tensor& ours, double atol, double rtol) {
-      const auto it = ref->find(v + key);
-      if (it == ref->end()) return;
-      ExpectClose(ours.defined() ? ours.squeeze(0) : ours, it->second, atol, rtol, v + key);
-      ++*compared;
-    };
-    check("pts3d_in_self_view", out.head.pts3d_in_self_view, kOutAtol, kRtol);
-    check("conf_self", out.head.conf_self, kOutAtol, kRtol);
-    check("pts3d_in_other_view", out.head.pts3d_in_other_view, kOutAtol, kRtol);
-    check("conf", out.head.conf, kOutAtol, kRtol);
-    check("rgb", out.head.rgb, kOutAtol, kRtol);
-    check("camera_pose", out.head.camera_pose, kOutAtol, kRtol);
-    check("pose_raw7", out.head.pose_raw7, kOutAtol, kRtol);
-    check("camera_token", out.camera_token, kTokAtol, kRtol);
-    check("camera_token_in", out.camera_token_in, kTokAtol, kRtol);
-    check("query_tokens", out.query_tokens, kTokAtol, kRtol);
-    check("rel_pose_head_in", out.rel_pose_head_in, kTokAtol, kRtol);
-    check("rel_pose_raw9", out.rel_pose_raw9, kOutAtol, kRtol);
-    check("relative_poses", out.relative_poses, kOutAtol, kRtol);
-    check("state", stream.state(), kTokAtol, kRtol);
-    check("mem", stream.memory(), kTokAtol, kRtol);
-    // The rule itself.
-    check("state_new", out.new_state, kTokAtol, kRtol);
-    check("ttt3r_weight", out.ttt3r_weight, 1e-5, 0.0);
-    check("state_update_mask", updates ? out.ttt3r_weight : torch::zeros_like(out.ttt3r_weight), 1e-5, 0.0);
-    check("ttt3r_signal", out.ttt3r_signal, 2e-5, 1e-4);
-    for (size_t l = 0; l < out.state_cross_logits.size(); ++l) {
-      check("cross_attn_logits.l" + std::to_string(l + 1), out.state_cross_logits[l], kTokAtol, kRtol);
-    }
-    for (size_t l = 0; l < out.dec_img.size(); ++l) {
-      check("dec_img.l" + std::to_string(l + 1), out.dec_img[l], kTokAtol, kRtol);
-      check("dec_state.l" + std::to_string(l + 1), out.dec_state[l], kTokAtol, kRtol);
-    }
-    check("enc_tokens", out.enc_tokens, kTokAtol, kRtol);
-    if (const auto it = ref->find(v + "patch_pos"); it != ref->end()) {
-      EXPECT_TRUE(torch::equal(out.patch_pos.squeeze(0), it->second)) << v << "patch_pos";
-    }
-    if (const auto it = ref->find(v + "ref_frame_indices"); it != ref->end()) {
-      EXPECT_EQ(it->second.size(0), static_cast<int64_t>(ref_ids.size()));
-      for (size_t k = 0; k < ref_ids.size() && static_cast<int64_t>(k) < it->second.size(0); ++k) {
-        EXPECT_EQ(it->second[static_cast<int64_t>(k)].item<int64_t>(), ref_ids[k]);
-      }
-    }
-    // The applied update, exactly: new * m + state * (1 - m) (before the reset).
-    if (updates && !reset && out.ttt3r_weight.defined()) {
-      const torch::Tensor m = out.ttt3r_weight.unsqueeze(-1);
-      EXPECT_TRUE(torch::equal(stream.state(), out.new_state * m + state_in * (1 - m))) << v << "blend";
-    }
-  }
-  return result;
-}
-
 class Ttt3rParity : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -183,7 +90,8 @@ TEST_F(Ttt3rParity, ReplaysEveryRecordedRun) {
   for (const RecordedRun& run : runs) {
     SCOPED_TRACE("run '" + run.prefix + "': " + Describe(run.update));
     int compared = 0;
-    Replay(loaded_, seq_, run.update, &ref_, run.prefix, &compared);
+    ReplayResult replay;
+    ASSERT_NO_FATAL_FAILURE(ReplayCut3rSequence(loaded_, seq_, run.update, &ref_, run.prefix, &compared, &replay));
     // Every per-view key of this run was compared (a wrong key name would silently skip).
     int expected = 0;
     const std::string view_prefix = run.prefix + "v";
@@ -209,8 +117,10 @@ TEST_F(Ttt3rParity, SaturatedWeightIsTheCut3rUpdate) {
   StateUpdateOptions saturated;
   saturated.rule = StateUpdateRule::kTtt3r;
   saturated.bias = 1e4;
-  const ReplayResult ttt3r = Replay(loaded_, seq_, saturated, nullptr, "", nullptr);
-  const ReplayResult cut3r = Replay(loaded_, seq_, StateUpdateOptions(), nullptr, "", nullptr);
+  ReplayResult ttt3r;
+  ASSERT_NO_FATAL_FAILURE(ReplayCut3rSequence(loaded_, seq_, saturated, nullptr, "", nullptr, &ttt3r));
+  ReplayResult cut3r;
+  ASSERT_NO_FATAL_FAILURE(ReplayCut3rSequence(loaded_, seq_, StateUpdateOptions(), nullptr, "", nullptr, &cut3r));
   ASSERT_EQ(ttt3r.states.size(), cut3r.states.size());
   for (size_t i = 0; i < cut3r.states.size(); ++i) {
     EXPECT_TRUE(torch::equal(ttt3r.states[i], cut3r.states[i])) << "view " << i;
@@ -222,7 +132,8 @@ TEST_F(Ttt3rParity, SaturatedWeightIsTheCut3rUpdate) {
   // With the fixture's own settings the state differs from CUT3R's (the rule does something).
   const std::vector<RecordedRun> runs = RecordedRuns(config_);
   ASSERT_FALSE(runs.empty());
-  const ReplayResult weighted = Replay(loaded_, seq_, runs[0].update, nullptr, "", nullptr);
+  ReplayResult weighted;
+  ASSERT_NO_FATAL_FAILURE(ReplayCut3rSequence(loaded_, seq_, runs[0].update, nullptr, "", nullptr, &weighted));
   EXPECT_GT((weighted.states[1] - cut3r.states[1]).abs().max().item<double>(), 1e-3);
 }
 
