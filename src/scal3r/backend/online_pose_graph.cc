@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <unordered_set>
 
 #include "scal3r/backend/scal3r_factors.h"
 #include "scal3r/util/logging.h"
@@ -179,15 +180,18 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
   const size_t w = std::min<size_t>(static_cast<size_t>(options_.window_size), order_.size());
   std::vector<node_t> window(order_.end() - static_cast<long>(w), order_.end());
   if (order_.size() > 1 && window.front() == order_.front()) window.erase(window.begin());
+  // The window's factors once each, in the order the nodes and their factors were added: never in
+  // pointer order, which depends on the heap's layout and would make the solve's summation order
+  // (and so its last bits) differ between processes.
   std::vector<const PoseGraphFactor*> window_factors;
+  std::unordered_set<const PoseGraphFactor*> in_window;
   for (const node_t n : window) {
     const auto it = factors_of_node_.find(n);
-    if (it != factors_of_node_.end()) {
-      window_factors.insert(window_factors.end(), it->second.begin(), it->second.end());
+    if (it == factors_of_node_.end()) continue;
+    for (const PoseGraphFactor* f : it->second) {
+      if (in_window.insert(f).second) window_factors.push_back(f);
     }
   }
-  std::sort(window_factors.begin(), window_factors.end());
-  window_factors.erase(std::unique(window_factors.begin(), window_factors.end()), window_factors.end());
   if (!window.empty()) {
     out.window = PoseGraphOptimizer(options_.window).Optimize(&values_, window_factors, window);
   }
