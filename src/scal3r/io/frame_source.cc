@@ -17,15 +17,20 @@ bool IsImageFile(const std::filesystem::path& p) {
   return ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".bmp";
 }
 
+std::vector<std::filesystem::path> ListImages(const std::filesystem::path& dir) {
+  std::vector<std::filesystem::path> all;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    if (entry.is_regular_file() && IsImageFile(entry.path())) all.push_back(entry.path());
+  }
+  std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.filename() < b.filename(); });
+  SCAL3R_THROW_CHECK(!all.empty()) << dir.string() << ": no images (jpg, jpeg, png, bmp) in the folder";
+  return all;
+}
+
+// Image files in a given order (a folder's sorted listing, or a dataset's frame list).
 class FolderSource : public FrameSource {
  public:
-  FolderSource(const std::filesystem::path& dir, const FrameSourceOptions& o) {
-    std::vector<std::filesystem::path> all;
-    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
-      if (entry.is_regular_file() && IsImageFile(entry.path())) all.push_back(entry.path());
-    }
-    std::sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.filename() < b.filename(); });
-    SCAL3R_THROW_CHECK(!all.empty()) << dir.string() << ": no images (jpg, jpeg, png, bmp) in the folder";
+  FolderSource(const std::vector<std::filesystem::path>& all, const FrameSourceOptions& o) {
     for (size_t i = 0; i < all.size(); i += static_cast<size_t>(o.frame_interval)) {
       files_.push_back({all[i], static_cast<int64_t>(i)});
       if (o.max_frames > 0 && static_cast<int>(files_.size()) >= o.max_frames) break;
@@ -96,8 +101,16 @@ bool FrameSourceOptions::Check() const {
 std::unique_ptr<FrameSource> FrameSource::Open(const std::filesystem::path& path, const FrameSourceOptions& options) {
   SCAL3R_THROW_CHECK(options.Check()) << "invalid FrameSourceOptions";
   SCAL3R_THROW_CHECK(std::filesystem::exists(path)) << path.string() << ": no such file or folder";
-  if (std::filesystem::is_directory(path)) return std::make_unique<FolderSource>(path, options);
+  if (std::filesystem::is_directory(path)) return std::make_unique<FolderSource>(ListImages(path), options);
   return std::make_unique<VideoSource>(path, options);
+}
+
+std::unique_ptr<FrameSource> FrameSource::FromFiles(const std::vector<std::filesystem::path>& files,
+                                                    const FrameSourceOptions& options) {
+  SCAL3R_THROW_CHECK(options.Check()) << "invalid FrameSourceOptions";
+  SCAL3R_THROW_CHECK(!files.empty()) << "no input frames";
+  for (const auto& f : files) SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(f)) << f.string() << ": no such frame";
+  return std::make_unique<FolderSource>(files, options);
 }
 
 }  // namespace scal3r

@@ -29,6 +29,10 @@ class FrameSource {
  public:
   // Throws scal3r::Error for a missing path, an empty folder or an unreadable video.
   static std::unique_ptr<FrameSource> Open(const std::filesystem::path& path, const FrameSourceOptions& options);
+  // These image files in this order (the interval and limit apply). Throws scal3r::Error for an
+  // empty list or a missing file (named).
+  static std::unique_ptr<FrameSource> FromFiles(const std::vector<std::filesystem::path>& files,
+                                                const FrameSourceOptions& options);
   virtual ~FrameSource() = default;
   // The next frame, or nullopt at the end. Throws scal3r::Error naming an unreadable frame.
   virtual std::optional<SourceFrame> Next() = 0;

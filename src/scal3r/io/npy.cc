@@ -3,7 +3,9 @@
 #include "scal3r/io/mapped_file.h"
 #include "scal3r/io/zip_archive.h"
 
+#include <array>
 #include <cctype>
+#include <cstdint>
 #include <cstring>
 #include <string>
 
@@ -141,17 +143,17 @@ NpyArray ParseNpy(const std::string& bytes, const std::string& what) {
   return array;
 }
 
-void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values) {
-  int64_t count = 1;
+namespace {
+
+std::string NpyHeader(const std::vector<int64_t>& shape, const char* descr, int64_t* count) {
+  *count = 1;
   std::string dims;
   for (size_t k = 0; k < shape.size(); ++k) {
-    count *= shape[k];
+    *count *= shape[k];
     dims += (k > 0 ? ", " : "") + std::to_string(shape[k]);
   }
   if (shape.size() == 1) dims += ",";  // Python's one-tuple
-  SCAL3R_THROW_CHECK(count == static_cast<int64_t>(values.size()))
-      << path.string() << ": shape holds " << count << " values, got " << values.size();
-  std::string header = "{'descr': '<f4', 'fortran_order': False, 'shape': (" + dims + "), }";
+  std::string header = std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': (" + dims + "), }";
   while ((10 + header.size() + 1) % 64 != 0) header.push_back(' ');
   header.push_back('\n');
   std::string out = "\x93NUMPY";
@@ -159,8 +161,106 @@ void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& sha
   out.push_back('\x00');
   out.push_back(static_cast<char>(header.size() & 0xff));
   out.push_back(static_cast<char>(header.size() >> 8));
-  out += header;
+  return out + header;
+}
+
+uint32_t Crc32(const std::string& bytes) {
+  static const auto table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t n = 0; n < 256; ++n) {
+      uint32_t c = n;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[n] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (const char b : bytes) c = table[(c ^ static_cast<uint8_t>(b)) & 0xff] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+void AppendLe(std::string* out, uint64_t value, int bytes) {
+  for (int k = 0; k < bytes; ++k) out->push_back(static_cast<char>((value >> (8 * k)) & 0xff));
+}
+
+}  // namespace
+
+void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values) {
+  int64_t count = 0;
+  std::string out = NpyHeader(shape, "<f4", &count);
+  SCAL3R_THROW_CHECK(count == static_cast<int64_t>(values.size()))
+      << path.string() << ": shape holds " << count << " values, got " << values.size();
   out.append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(float));
+  WriteFileAtomically(path, out);
+}
+
+std::string FormatNpy(const std::vector<int64_t>& shape, const std::vector<double>& values, bool float64) {
+  int64_t count = 0;
+  std::string out = NpyHeader(shape, float64 ? "<f8" : "<f4", &count);
+  SCAL3R_THROW_CHECK(count == static_cast<int64_t>(values.size()))
+      << ".npy: shape holds " << count << " values, got " << values.size();
+  for (const double v : values) {
+    if (float64) {
+      out.append(reinterpret_cast<const char*>(&v), sizeof(double));
+    } else {
+      const float f = static_cast<float>(v);
+      out.append(reinterpret_cast<const char*>(&f), sizeof(float));
+    }
+  }
+  return out;
+}
+
+void WriteNpz(const std::filesystem::path& path, const std::map<std::string, std::string>& arrays) {
+  // Stored members, no data descriptors, no ZIP64 (a benchmark's camera files are small).
+  std::string out, directory;
+  for (const auto& [name, bytes] : arrays) {
+    const std::string member = name + ".npy";
+    SCAL3R_THROW_CHECK(bytes.size() < 0xFFFFFFFFu && out.size() < 0xFFFFFFFFu)
+        << path.string() << ": " << member << " is too large for a zip without ZIP64";
+    const uint32_t crc = Crc32(bytes);
+    const uint64_t offset = out.size();
+    AppendLe(&out, 0x04034b50, 4);  // local file header
+    AppendLe(&out, 20, 2);          // version needed
+    AppendLe(&out, 0, 2);           // flags
+    AppendLe(&out, 0, 2);           // stored
+    AppendLe(&out, 0, 2);           // time
+    AppendLe(&out, 0x21, 2);        // date (1980-01-01)
+    AppendLe(&out, crc, 4);
+    AppendLe(&out, bytes.size(), 4);
+    AppendLe(&out, bytes.size(), 4);
+    AppendLe(&out, member.size(), 2);
+    AppendLe(&out, 0, 2);
+    out += member;
+    out += bytes;
+    AppendLe(&directory, 0x02014b50, 4);  // central directory entry
+    AppendLe(&directory, 20, 2);          // version made by
+    AppendLe(&directory, 20, 2);
+    AppendLe(&directory, 0, 2);
+    AppendLe(&directory, 0, 2);
+    AppendLe(&directory, 0, 2);
+    AppendLe(&directory, 0x21, 2);
+    AppendLe(&directory, crc, 4);
+    AppendLe(&directory, bytes.size(), 4);
+    AppendLe(&directory, bytes.size(), 4);
+    AppendLe(&directory, member.size(), 2);
+    AppendLe(&directory, 0, 2);  // extra
+    AppendLe(&directory, 0, 2);  // comment
+    AppendLe(&directory, 0, 2);  // disk
+    AppendLe(&directory, 0, 2);  // internal attributes
+    AppendLe(&directory, 0, 4);  // external attributes
+    AppendLe(&directory, offset, 4);
+    directory += member;
+  }
+  const uint64_t directory_offset = out.size();
+  out += directory;
+  AppendLe(&out, 0x06054b50, 4);  // end of central directory
+  AppendLe(&out, 0, 2);
+  AppendLe(&out, 0, 2);
+  AppendLe(&out, arrays.size(), 2);
+  AppendLe(&out, arrays.size(), 2);
+  AppendLe(&out, directory.size(), 4);
+  AppendLe(&out, directory_offset, 4);
+  AppendLe(&out, 0, 2);
   WriteFileAtomically(path, out);
 }
 

@@ -26,4 +26,11 @@ std::map<std::string, NpyArray> ReadNpz(const std::filesystem::path& path);
 // Writes a row-major float32 array (format 1.0, little endian), atomically.
 void WriteNpy(const std::filesystem::path& path, const std::vector<int64_t>& shape, const std::vector<float>& values);
 
+// The bytes of a .npy file (format 1.0) of a row-major array in float32, or float64 when `float64`.
+std::string FormatNpy(const std::vector<int64_t>& shape, const std::vector<double>& values, bool float64);
+
+// Writes `arrays` (name -> bytes of a .npy file, e.g. from FormatNpy) as an uncompressed .npz, the
+// layout of np.savez (stored zip members "<name>.npy" with their CRC-32), atomically.
+void WriteNpz(const std::filesystem::path& path, const std::map<std::string, std::string>& arrays);
+
 }  // namespace scal3r
