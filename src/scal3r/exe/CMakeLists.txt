@@ -1,5 +1,5 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc synth.cc train.cc train_loop.cc demo.cc
+  SRCS command.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc synth.cc train.cc train_loop.cc demo.cc benchmark.cc
   PUBLIC_DEPS scal3r::eval scal3r::render scal3r::pipeline scal3r::train scal3r::backend scal3r::mapping scal3r::nn scal3r::util
   PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
 target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)
@@ -38,6 +38,8 @@ scal3r_add_cli_test(run_stream3r_cli_test opencv_core opencv_imgcodecs)
 scal3r_add_cli_test(train_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)
 scal3r_add_cli_test(bench_cli_test)
 scal3r_add_cli_test(synth_cli_test)
+# `benchmark`: mini-datasets in every layout, shards + merge = one run, resume after kill -9.
+scal3r_add_cli_test(benchmark_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)
 # `run --serve`: the live view of a run read on loopback (httplib's client).
 scal3r_add_cli_test(serve_cli_test scal3r::io scal3r::report PkgConfig::HTTPLIB)
 # The committed demonstration model (models/): metadata, a run without --weights, depth bounds.

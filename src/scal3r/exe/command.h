@@ -30,6 +30,7 @@ int RunExport(int argc, char** argv);
 int RunReport(int argc, char** argv);
 int RunSynth(int argc, char** argv);
 int RunDemo(int argc, char** argv);
+int RunBenchmarkCommand(int argc, char** argv);
 
 // The embedded demonstration model (models/ in the repository; trained on synthetic worlds only).
 constexpr const char* kEmbeddedModelFile = "scal3r-synth.safetensors";

@@ -29,6 +29,7 @@ const std::vector<Command>& Commands() {
       {"train", &scal3r::RunTrain, "Train a backbone or the relative-pose tokens on TartanAir / synthetic folders"},
       {"train-loop", &scal3r::RunTrainLoop, "Train the loop-closure descriptor (DINOv2 + SALAD) on synthetic places"},
       {"demo", &scal3r::RunDemo, "Embedded model on a held-out synthetic loop: four variants scored side by side"},
+      {"benchmark", &scal3r::RunBenchmarkCommand, "The paper's evaluation on KITTI, vKITTI 2, Sintel, TUM, ScanNet, 7-Scenes (resumable, sharded)"},
       {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth"},
   };
   return commands;

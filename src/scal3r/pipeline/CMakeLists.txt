@@ -1,7 +1,7 @@
 # The online pipeline (libtorch through nn/).
 scal3r_add_library(NAME pipeline
-  SRCS online_pipeline.cc reconstruction.cc
-  PUBLIC_DEPS scal3r::nn scal3r::backend scal3r::mapping scal3r::render scal3r::export scal3r::report)
+  SRCS online_pipeline.cc reconstruction.cc benchmark.cc
+  PUBLIC_DEPS scal3r::nn scal3r::backend scal3r::mapping scal3r::render scal3r::export scal3r::report scal3r::eval)
 target_precompile_headers(scal3r_pipeline REUSE_FROM scal3r_nn)
 
 # Parity with the reference's streaming loop on ../shared/fixtures/cut3r_tiny_pipeline
@@ -18,4 +18,9 @@ endif()
 scal3r_add_test(MODULE pipeline NAME online_pipeline_test SRCS online_pipeline_test.cc DEPS scal3r::pipeline)
 if(TARGET scal3r_pipeline_online_pipeline_test)
   target_precompile_headers(scal3r_pipeline_online_pipeline_test REUSE_FROM scal3r_nn)
+endif()
+# The 7-Scenes cloud score on generated depth (OpenCV writes it), KITTI loop settings.
+scal3r_add_test(MODULE pipeline NAME benchmark_test SRCS benchmark_test.cc DEPS scal3r::pipeline opencv_core opencv_imgcodecs)
+if(TARGET scal3r_pipeline_benchmark_test)
+  target_precompile_headers(scal3r_pipeline_benchmark_test REUSE_FROM scal3r_nn)
 endif()

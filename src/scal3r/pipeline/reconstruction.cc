@@ -154,6 +154,7 @@ bool ReconstructionOptions::Check() const {
 }
 
 std::unique_ptr<FrameSource> OpenReconstructionInput(const ReconstructionOptions& o) {
+  if (!o.input_files.empty()) return FrameSource::FromFiles(o.input_files, o.frames);
   const std::string input = o.input.string();
   if (!render::IsSynthSpec(input)) return FrameSource::Open(o.input, o.frames);
   std::shared_ptr<render::SynthSequence> sequence;
@@ -290,7 +291,7 @@ class RunOutputWriter {
       cameras_.calibration = ReadCameraCalibration(o.calib);
       cameras_.source = "calibration";
     }
-    save_frames_ = !o.exports.empty() && !std::filesystem::is_directory(o.input);
+    save_frames_ = !o.exports.empty() && (!o.input_files.empty() || !std::filesystem::is_directory(o.input));
     if (save_frames_) std::filesystem::create_directories(o.out / "frames");
     partial_trajectory_.open(o.out / "trajectory.tum", std::ios::trunc);
     partial_keyframes_.open(o.out / "keyframes.txt", std::ios::trunc);
@@ -634,6 +635,20 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
       summary.loops += static_cast<int64_t>(r.loops.size());
       const KeyframePoints* points = writer.AddView(r, *frame, in, copy == 1);
+      if (o.on_frame_points && copy == 0) {
+        const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
+        const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
+        FramePointMap map;
+        map.frame = frame->index;
+        map.height = static_cast<int>(pts.size(0));
+        map.width = static_cast<int>(pts.size(1));
+        map.points = pts.data_ptr<float>();
+        map.conf = conf.data_ptr<float>();
+        map.pre = &in.pre;
+        map.original_width = frame->image.width;
+        map.original_height = frame->image.height;
+        o.on_frame_points(map);
+      }
       if (live) live->AddView(r, frame->index, summary.frames, total.ElapsedSeconds(), points, pipeline);
       ++summary.views;
     }

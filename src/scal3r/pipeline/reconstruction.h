@@ -17,10 +17,26 @@
 
 namespace scal3r {
 
+// A frame's point map as `ReconstructionOptions::on_frame_points` receives it (benchmarks that
+// score the reconstruction against depth, pipeline/benchmark.h). Valid during the call only.
+struct FramePointMap {
+  int64_t frame = 0;              // position in the input (SourceFrame::index)
+  int width = 0, height = 0;      // network resolution
+  const float* points = nullptr;  // [height, width, 3] camera-frame points
+  const float* conf = nullptr;    // [height, width]
+  // The preprocessing and the frame as read: NetworkToOriginalPixel (io/camera_intrinsics.h) maps a
+  // network pixel to the original frame.
+  const PreprocessedImage* pre = nullptr;
+  int original_width = 0, original_height = 0;
+};
+
 struct ReconstructionOptions {
   // Image folder, video file, or a `synth:` spec (render/synth.h: frames rendered on the fly, the
   // ground truth written into `out` as groundtruth.tum, intrinsics.txt, revisits.txt, world.json).
   std::filesystem::path input;
+  // When not empty, the frames in this order instead of the listing of `input` (which then only
+  // names the run); benchmarks pass a dataset's frames this way.
+  std::vector<std::filesystem::path> input_files;
   std::filesystem::path weights;  // Scal3R-CUT3R / CUT3R / Scal3R-STream3R / STream3R checkpoint
   std::string backbone = "auto";  // auto (from the checkpoint), cut3r, stream3r
   std::filesystem::path model_config;  // STream3R: config.json (default: next to the weights)
@@ -65,6 +81,8 @@ struct ReconstructionOptions {
   // run it keeps serving for serve_linger_s seconds (< 0: until the process is stopped).
   int serve_port = -1;
   double serve_linger_s = 0.0;
+  // Called after the backbone for every input frame (not for overlap views), before the next one.
+  std::function<void(const FramePointMap&)> on_frame_points;
 
   bool Check() const;
 };
