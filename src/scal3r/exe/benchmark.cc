@@ -106,7 +106,7 @@ int RunBenchmarkCommand(int argc, char** argv) {
     if (no_loop_closure) o.loop_weights.clear();
     torch::set_num_threads(threads);
     InstallInterruptHandler();
-    ProgressLine line("scal3r benchmark");
+    ProgressLine line("scal3r benchmark", 20);  // off a terminal: a line every 20 frames
     std::string current;
     const BenchmarkSummary s = RunBenchmark(o, [&](int64_t done, int64_t total, const std::string& what) {
       if (what != current) {

@@ -15,6 +15,7 @@
 
 #include "scal3r/exe/cli_test_utils.h"
 #include "scal3r/io/benchmark_datasets_testing.h"
+#include "scal3r/io/trajectory_io.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/testing.h"
 
@@ -176,8 +177,18 @@ TEST_F(BenchmarkCli, EveryDatasetLayout) {
     const fs::path root = dir_ / c.name;
     testing::WriteMiniSequence(c.dataset, root, c.sequence, c.frames);
     const fs::path out = dir_ / (c.name + "_out");
-    const testing::CliResult r = testing::RunScal3r(Args(c.name, root, out), dir_);
+    // Sintel with --report: each run's report against its ground truth, linked from results.md.
+    const bool report = c.dataset == BenchmarkDataset::kSintel;
+    const testing::CliResult r =
+        testing::RunScal3r(Args(c.name, root, out, report ? std::vector<std::string>{"--report"} : std::vector<std::string>{}), dir_);
     ASSERT_EQ(r.exit_code, 0) << r.err;
+    if (report) {
+      const fs::path run = out / "sequences" / c.sequence / "scal3r";
+      EXPECT_TRUE(fs::is_regular_file(run / "report.html"));
+      EXPECT_EQ(ReadTumTrajectory(run / "groundtruth.tum").size(), static_cast<size_t>(c.expected));
+      EXPECT_NE(ReadFileToString(out / "results.md").find("[alley_2](sequences/alley_2/scal3r/report.html)"),
+                std::string::npos);
+    }
     const Json j = ReadJson(out / "results.json");
     ExpectFiniteRow(j, c.sequence, "scal3r", c.expected);
     const Json run = ReadJson(out / "sequences" / c.sequence / "scal3r" / "run.json");

@@ -388,7 +388,11 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
                               {"icp_iterations", c.icp.iterations}});
         }
         metrics["loop_closure"] = seq_loops;
-        if (seq_loops) metrics["loop_settings"] = {{"threshold", threshold}, {"gap", gap}};
+        if (seq_loops) {
+          // The threshold the run used (the loop model's with --loop-threshold-from-model).
+          const Json run_options = ReadJson(dir / "run.json").value("options", Json::object());
+          metrics["loop_settings"] = {{"threshold", run_options.value("loop_threshold", threshold)}, {"gap", gap}};
+        }
         metrics["loops"] = run.loops;
         metrics["keyframes"] = run.keyframes;
         metrics["seconds"] = run.seconds;
