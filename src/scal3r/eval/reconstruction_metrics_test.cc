@@ -139,6 +139,16 @@ TEST(ReconstructionMetrics, ScaleShiftInvariantAlignment) {
   const double s = AlignScaleShiftInvariant(gt, &pred);
   EXPECT_NEAR(s, 2.0, 1e-5);
   for (size_t i = 0; i < gt.size(); ++i) EXPECT_LT((pred[i] - gt[i]).norm(), 1e-5f) << i;
+  // Only z is shifted, and the medians are torch's lower ones (NumPy's would give gz = 1.5 and a
+  // spread of 2.2 here): worked by hand.
+  const PointCloud3f g = {Eigen::Vector3f(0, 0, 0), Eigen::Vector3f(1, 0, 1), Eigen::Vector3f(0, 1, 2),
+                          Eigen::Vector3f(1, 1, 3)};
+  PointCloud3f q = {Eigen::Vector3f(0, 0, 0), Eigen::Vector3f(2, 0, 0), Eigen::Vector3f(0, 2, 0),
+                    Eigen::Vector3f(2, 2, 10)};
+  EXPECT_DOUBLE_EQ(AlignScaleShiftInvariant(g, &q), 0.5);
+  const PointCloud3f expected = {Eigen::Vector3f(0, 0, 1), Eigen::Vector3f(1, 0, 1), Eigen::Vector3f(0, 1, 1),
+                                 Eigen::Vector3f(1, 1, 6)};
+  for (size_t i = 0; i < q.size(); ++i) EXPECT_LT((q[i] - expected[i]).norm(), 1e-6f) << i;
   PointCloud3f shorter(3, Eigen::Vector3f::Zero());
   EXPECT_THROW(AlignScaleShiftInvariant(gt, &shorter), std::exception);
 }

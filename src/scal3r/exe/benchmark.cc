@@ -58,6 +58,7 @@ int RunBenchmarkCommand(int argc, char** argv) {
                  "synthetic worlds only)");
   app.add_option("--loop-weights", o.loop_weights, "Loop-descriptor model: loop closure on KITTI with the reference's "
                  "per-sequence thresholds and gaps (default with the embedded model: its loop model)");
+  app.add_option("--loop-backbone", o.loop_backbone, "dinov2_vitb14_pretrain.pth, if the loop weights lack the backbone");
   app.add_flag("--no-loop-closure", no_loop_closure, "No loop closure on KITTI");
   app.add_flag("--loop-threshold-from-model", o.loop_threshold_from_model, "KITTI: the loop model's calibrated "
                "threshold instead of the reference's per-sequence ones (which are tuned for DINOv2-SALAD)");

@@ -157,6 +157,37 @@ TEST_F(BenchmarkCli, KittiShardsMergeAndResumeEqualOneRun) {
   EXPECT_EQ(ReadFileToString(killed / "results.json"), results);
 }
 
+TEST_F(BenchmarkCli, KittiLoopClosurePerSequence) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const fs::path salad = testing::DataDir("SCAL3R_SALAD_FIXTURE", "fixtures/salad_tiny");
+  SCAL3R_SKIP_IF_MISSING(salad);
+  const fs::path root = dir_ / "kitti";
+  testing::WriteMiniSequence(BenchmarkDataset::kKitti, root, "08", 4);
+  testing::WriteMiniSequence(BenchmarkDataset::kKitti, root, "03", 4);
+  const fs::path out = dir_ / "loops";
+  const testing::CliResult r = testing::RunScal3r(
+      Args("kitti", root, out, {"--variant", "scal3r,chain", "--loop-weights", (salad / "dino_salad.ckpt").string(),
+                                "--loop-backbone", (salad / "backbone.pth").string()}),
+      dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // 08: the reference's threshold 0.45 and gap 500, in the metrics and in the run's options.
+  const Json m08 = ReadJson(out / "sequences" / "08" / "scal3r" / "metrics.json");
+  EXPECT_TRUE(m08["loop_closure"].get<bool>());
+  EXPECT_DOUBLE_EQ(m08["loop_settings"]["threshold"].get<double>(), 0.45);
+  EXPECT_EQ(m08["loop_settings"]["gap"].get<int>(), 500);
+  const Json run08 = ReadJson(out / "sequences" / "08" / "scal3r" / "run.json")["options"];
+  EXPECT_TRUE(run08["loop_closure"].get<bool>());
+  EXPECT_EQ(run08["loop_gap"].get<int>(), 500);
+  // 03 runs without loop closure, and so does every chain.
+  EXPECT_FALSE(ReadJson(out / "sequences" / "03" / "scal3r" / "metrics.json")["loop_closure"].get<bool>());
+  EXPECT_FALSE(ReadJson(out / "sequences" / "03" / "scal3r" / "run.json")["options"]["loop_closure"].get<bool>());
+  EXPECT_FALSE(ReadJson(out / "sequences" / "08" / "chain" / "run.json")["options"]["loop_closure"].get<bool>());
+  // A sequence given twice.
+  const testing::CliResult twice = testing::RunScal3r(Args("kitti", root, dir_ / "twice", {"--sequences", "03,03"}), dir_);
+  EXPECT_EQ(twice.exit_code, 2);
+  EXPECT_NE(twice.err.find("sequence '03' given twice"), std::string::npos) << twice.err;
+}
+
 TEST_F(BenchmarkCli, EveryDatasetLayout) {
   SCAL3R_SKIP_IF_MISSING(weights_);
   struct Case {
@@ -252,6 +283,22 @@ TEST_F(BenchmarkCli, BadInputIsNamedAndKeepsFinishedResults) {
   EXPECT_EQ(partial["sequences"][0]["name"], "00");
   EXPECT_FALSE(partial["complete"].get<bool>());
   EXPECT_EQ(ReadFileToString(out / "results.json"), results);
+
+  // A non-finite figure (JSON null) is shown, kept out of the mean and counted, not fatal.
+  Json m = ReadJson(out / "sequences" / "00" / "scal3r" / "metrics.json");
+  m["ate"] = nullptr;
+  WriteFileAtomically(out / "sequences" / "00" / "scal3r" / "metrics.json", m.dump(2));
+  r = testing::RunScal3r({"benchmark", "merge", out.string(), "--out", (dir_ / "nan").string()}, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json nan = ReadJson(dir_ / "nan" / "results.json");
+  EXPECT_TRUE(nan["sequences"][0]["scal3r"]["ate"].is_null());
+  EXPECT_TRUE(nan["average"]["scal3r"]["ate"].is_null());
+  EXPECT_EQ(nan["average"]["scal3r"]["non_finite"].get<int>(), 1);
+  EXPECT_TRUE(nan["average"]["scal3r"]["rpe_trans"].is_number());
+  // Merging into a folder that holds a benchmark is refused.
+  r = testing::RunScal3r({"benchmark", "merge", out.string(), "--out", (dir_ / "nan").string()}, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("already holds a benchmark"), std::string::npos) << r.err;
 }
 
 }  // namespace

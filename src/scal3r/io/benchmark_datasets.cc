@@ -394,7 +394,7 @@ BenchmarkSequence LoadBenchmarkSequence(BenchmarkDataset dataset, const fs::path
 Eigen::Matrix4d ReadSintelCam(const fs::path& path, Eigen::Matrix3d* intrinsics) {
   const std::string bytes = ReadFileToString(path);
   constexpr size_t kSize = 4 + 9 * 8 + 12 * 8;
-  SCAL3R_THROW_CHECK(bytes.size() >= kSize) << path.string() << ": " << bytes.size() << " bytes, a Sintel .cam has "
+  SCAL3R_THROW_CHECK(bytes.size() == kSize) << path.string() << ": " << bytes.size() << " bytes, a Sintel .cam has "
                                             << kSize;
   float tag = 0.0f;
   std::memcpy(&tag, bytes.data(), 4);

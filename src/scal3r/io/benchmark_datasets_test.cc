@@ -161,10 +161,15 @@ TEST(BenchmarkDatasets, TumStamps) {
   EXPECT_DOUBLE_EQ(s.frame_stamps[3], 1000.3);
   EXPECT_EQ(s.ground_truth.timestamps_s, s.frame_stamps);
   ExpectPosesOfMiniSequence(s, {0, 1, 2, 3, 4}, false);
-  cv::imwrite((root / "rgbd_dataset_freiburg3_walking_xyz" / "rgb_90" / "frame.png").string(),
-              testing::MiniDatasetImage(0, 8, 8));
+  // A frame more than poses; then a frame not named by its timestamp.
+  const fs::path images = root / "rgbd_dataset_freiburg3_walking_xyz" / "rgb_90";
+  cv::imwrite((images / "frame.png").string(), testing::MiniDatasetImage(0, 8, 8));
   EXPECT_NE(ErrorOf([&] { LoadBenchmarkSequence(BenchmarkDataset::kTum, root, "rgbd_dataset_freiburg3_walking_xyz"); })
-                .find("6 frames"),
+                .find("5 ground-truth poses for 6 frames"),
+            std::string::npos);
+  fs::remove(images / "1000.400000.png");
+  EXPECT_NE(ErrorOf([&] { LoadBenchmarkSequence(BenchmarkDataset::kTum, root, "rgbd_dataset_freiburg3_walking_xyz"); })
+                .find("frame.png: a TUM frame is named by its timestamp (got 'frame')"),
             std::string::npos);
 }
 

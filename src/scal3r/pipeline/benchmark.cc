@@ -17,6 +17,7 @@
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/sha256.h"
 
 namespace scal3r {
 namespace {
@@ -66,14 +67,28 @@ Json ReadJson(const fs::path& path) {
   }
 }
 
+std::string FileSha256(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  SCAL3R_THROW_CHECK(in.good()) << path.string() << ": cannot read";
+  Sha256 sha;
+  std::vector<char> chunk(1 << 20);
+  while (in) {
+    in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+    sha.Update(chunk.data(), static_cast<size_t>(in.gcount()));
+  }
+  return sha.HexDigest();
+}
+
 // What two runs of one benchmark must share (paths may differ between machines: files are named
 // by their file name and size).
 Json Protocol(const BenchmarkOptions& o, const std::vector<std::string>& selection, int max_frames) {
   Json variants = Json::array();
   for (const BenchmarkVariant v : o.variants) variants.push_back(ToString(v));
+  // A model file by its name and the SHA-256 of its bytes (a retrained file of the same size
+  // differs).
   auto file = [](const fs::path& p) -> Json {
     if (p.empty()) return nullptr;
-    return {{"name", p.filename().string()}, {"bytes", fs::is_regular_file(p) ? static_cast<int64_t>(fs::file_size(p)) : -1}};
+    return {{"name", p.filename().string()}, {"sha256", FileSha256(p)}};
   };
   return {{"dataset", ToString(o.dataset)},
           {"selection", selection},
@@ -82,8 +97,10 @@ Json Protocol(const BenchmarkOptions& o, const std::vector<std::string>& selecti
           {"max_frames", max_frames},
           {"size", o.size},
           {"precision", o.precision},
+          {"device", o.device},
           {"weights", file(o.weights)},
           {"loop_weights", o.dataset == BenchmarkDataset::kKitti ? file(o.loop_weights) : Json(nullptr)},
+          {"loop_backbone", o.dataset == BenchmarkDataset::kKitti ? file(o.loop_backbone) : Json(nullptr)},
           {"loop_threshold_from_model", o.loop_threshold_from_model}};
 }
 
@@ -99,8 +116,7 @@ std::string FirstDifference(const Json& a, const Json& b) {
 }
 
 // Poses of the estimate with the reference's timestamps, scored as evo_utils.py does.
-Json ScoreTrajectory(const BenchmarkSequence& s, const fs::path& trajectory_file) {
-  Trajectory estimate = ReadTumTrajectory(trajectory_file);
+Json ScoreTrajectory(const BenchmarkSequence& s, Trajectory estimate, const fs::path& trajectory_file) {
   SCAL3R_THROW_CHECK(estimate.size() == s.frames.size())
       << trajectory_file.string() << ": " << estimate.size() << " poses for " << s.frames.size() << " frames";
   estimate.timestamps_s = s.frame_stamps;
@@ -181,18 +197,21 @@ void SevenScenesCloudScorer::Add(const FramePointMap& m) {
   f = Frame();
   for (int y = 0; y < m.height; ++y) {
     for (int x = 0; x < m.width; ++x) {
-      // The nearest original pixel (CUT3R resizes the depth map with nearest neighbours).
-      const Eigen::Vector2d o = NetworkToOriginalPixel(Eigen::Vector2d(x, y), *m.pre, dw, dh);
-      const int u = static_cast<int>(std::floor(o.x() + 0.5)), v = static_cast<int>(std::floor(o.y() + 0.5));
+      // The depth as CUT3R resizes it (cv2 INTER_NEAREST: source pixel floor(x * W / w) of the
+      // resized image, before the crop), back-projected at the pixel's own position with the
+      // intrinsics carried through the resize and crop (their +0.5 convention).
+      const int u = static_cast<int>(std::floor((x + m.pre->crop_left) * static_cast<double>(dw) / m.pre->resized_width));
+      const int v = static_cast<int>(std::floor((y + m.pre->crop_top) * static_cast<double>(dh) / m.pre->resized_height));
       if (u < 0 || v < 0 || u >= dw || v >= dh) continue;
       const float z = depth[static_cast<size_t>(v) * dw + u];
       if (!(z > 0.0f)) continue;
       const float* p = m.points + 3 * (static_cast<size_t>(y) * m.width + x);
       if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) continue;
-      f.gt_cam.emplace_back(static_cast<float>((u - k(0, 2)) * z / k(0, 0)), static_cast<float>((v - k(1, 2)) * z / k(1, 1)),
-                            z);
+      const Eigen::Vector2d o = NetworkToOriginalPixel(Eigen::Vector2d(x, y), *m.pre, dw, dh);
+      f.gt_cam.emplace_back(static_cast<float>((o.x() - k(0, 2)) * z / k(0, 0)),
+                            static_cast<float>((o.y() - k(1, 2)) * z / k(1, 1)), z);
       f.pred_cam.emplace_back(p[0], p[1], p[2]);
-      f.centre.push_back(std::abs(u + 0.5 - 0.5 * dw) < half_w && std::abs(v + 0.5 - 0.5 * dh) < half_h);
+      f.centre.push_back(std::abs(o.x() + 0.5 - 0.5 * dw) < half_w && std::abs(o.y() + 0.5 - 0.5 * dh) < half_h);
     }
   }
 }
@@ -268,6 +287,10 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
   // The selection, this shard's part of it, and every sequence read and checked up front.
   const std::vector<std::string> available = ListBenchmarkSequences(o.dataset, o.root);
   std::vector<std::string> selection = o.sequences.empty() ? available : o.sequences;
+  std::set<std::string> unique;
+  for (const std::string& name : selection) {
+    SCAL3R_THROW_CHECK(unique.insert(name).second) << "sequence '" << name << "' given twice";
+  }
   for (const std::string& name : selection) {
     SCAL3R_THROW_CHECK(std::find(available.begin(), available.end(), name) != available.end())
         << o.root.string() << ": no " << ToString(o.dataset) << " sequence '" << name << "' (found: "
@@ -346,6 +369,7 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
         const bool seq_loops = loops && variant == BenchmarkVariant::kScal3r && KittiLoopSettings(s.name, &threshold, &gap);
         if (seq_loops) {
           r.loop_weights = o.loop_weights;
+          r.loop_backbone = o.loop_backbone;
           r.pipeline.loop.similarity_threshold = threshold;
           r.pipeline.loop.temporal_gap = gap;
           r.loop_threshold_from_model = o.loop_threshold_from_model;
@@ -369,10 +393,11 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
           summary.seconds = timer.ElapsedSeconds();
           return summary;
         }
+        const Trajectory trajectory = ReadTumTrajectory(dir / "trajectory.tum");
         Json metrics = {{"sequence", s.name}, {"variant", ToString(variant)}, {"frames", n}};
-        metrics.update(ScoreTrajectory(s, dir / "trajectory.tum"));
+        metrics.update(ScoreTrajectory(s, trajectory, dir / "trajectory.tum"));
         if (clouds) {
-          const SevenScenesScore c = clouds->Score(ReadTumTrajectory(dir / "trajectory.tum"));
+          const SevenScenesScore c = clouds->Score(trajectory);
           const ReconstructionMetrics& rm = c.metrics;
           metrics.update(Json{{"accuracy_mean", rm.accuracy_mean},
                               {"accuracy_median", rm.accuracy_median},
@@ -397,20 +422,24 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
         metrics["keyframes"] = run.keyframes;
         metrics["seconds"] = run.seconds;
         metrics["fps"] = run.seconds > 0 ? static_cast<double>(run.frames) / run.seconds : 0.0;
+        WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
         if (o.report) {
-          // The ground truth with the run's own timestamps (one pose per frame), then the report.
-          Trajectory gt = s.ground_truth;
-          gt.timestamps_s = ReadTumTrajectory(dir / "trajectory.tum").timestamps_s;
-          if (gt.timestamps_s.size() == gt.size()) {
+          // After the metrics (the run is done whatever happens here): the ground truth with the
+          // run's own timestamps (one pose per frame), then the report, linked from metrics.json.
+          try {
+            Trajectory gt = s.ground_truth;
+            gt.timestamps_s = trajectory.timestamps_s;
             WriteTumTrajectory(dir / "groundtruth.tum", gt);
             ReportOptions ro;
             ro.run_dir = dir;
             ro.ground_truth = dir / "groundtruth.tum";
             WriteRunReport(ro);
             metrics["report"] = "report.html";
+            WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
+          } catch (const std::exception& e) {
+            spdlog::warn("{}: no report ({})", what, e.what());
           }
         }
-        WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
         spdlog::info("{}: ATE {:.4f}, RPE-t {:.4f}, RPE-r {:.4f} deg, {:.2f} fps", what, metrics["ate"].get<double>(),
                      metrics["rpe_trans"].get<double>(), metrics["rpe_rot_deg"].get<double>(),
                      metrics["fps"].get<double>());
@@ -449,7 +478,8 @@ void WriteBenchmarkResults(const fs::path& dir) {
 
   Json sequences = Json::array();
   std::map<std::string, std::map<std::string, double>> sums;
-  std::map<std::string, int> counts;
+  std::map<std::string, int> counts, non_finite;
+  std::map<std::string, std::map<std::string, int>> metric_counts;
   std::map<std::string, Json> fps;  // sequence -> variant -> fps (results.md and .csv only)
   std::map<std::string, std::string> reports;  // sequence -> a report of it (results.md only)
   bool complete = true;
@@ -464,11 +494,18 @@ void WriteBenchmarkResults(const fs::path& dir) {
         continue;
       }
       const Json m = ReadJson(file);
-      Json cell = {{"frames", m.at("frames")}};
+      SCAL3R_THROW_CHECK(m.contains("frames") && m["frames"].is_number_integer()) << file.string() << ": no 'frames'";
+      Json cell = {{"frames", m["frames"]}};
       for (const std::string& k : metrics) {
-        SCAL3R_THROW_CHECK(m.contains(k) && m[k].is_number()) << file.string() << ": no number '" << k << "'";
+        SCAL3R_THROW_CHECK(m.contains(k)) << file.string() << ": no '" << k << "'";
+        // A non-finite figure (written as null) stays out of the mean and is counted.
         cell[k] = m[k];
-        sums[v][k] += m[k].get<double>();
+        if (m[k].is_number()) {
+          sums[v][k] += m[k].get<double>();
+          ++metric_counts[v][k];
+        } else {
+          ++non_finite[v];
+        }
       }
       ++counts[v];
       row[v] = cell;
@@ -482,7 +519,10 @@ void WriteBenchmarkResults(const fs::path& dir) {
   for (const std::string& v : variants) {
     if (counts[v] == 0) continue;
     Json a = {{"sequences", counts[v]}};
-    for (const std::string& k : metrics) a[k] = sums[v][k] / counts[v];
+    for (const std::string& k : metrics) {
+      a[k] = metric_counts[v][k] > 0 ? Json(sums[v][k] / metric_counts[v][k]) : Json(nullptr);
+    }
+    if (non_finite[v] > 0) a["non_finite"] = non_finite[v];
     average[v] = a;
   }
   const Json results = {{"dataset", dataset},
@@ -502,14 +542,16 @@ void WriteBenchmarkResults(const fs::path& dir) {
     for (const std::string& v : variants) {
       if (!row.contains(v)) continue;
       csv += row["name"].get<std::string>() + "," + v + "," + std::to_string(row[v]["frames"].get<int64_t>());
-      for (const std::string& k : metrics) csv += "," + number(row[v][k].get<double>());
+      for (const std::string& k : metrics) csv += "," + (row[v][k].is_number() ? number(row[v][k].get<double>()) : "");
       csv += "," + number(fps[row["name"].get<std::string>()][v].get<double>()) + "\n";
     }
   }
   for (const std::string& v : variants) {
     if (!average.contains(v)) continue;
     csv += "average," + v + ",";
-    for (const std::string& k : metrics) csv += "," + number(average[v][k].get<double>());
+    for (const std::string& k : metrics) {
+      csv += "," + (average[v][k].is_number() ? number(average[v][k].get<double>()) : "");
+    }
     csv += ",\n";
   }
   WriteFileAtomically(dir / "results.csv", csv);

@@ -82,17 +82,18 @@ class SevenScenesCloudScorer {
 
 struct BenchmarkOptions {
   BenchmarkDataset dataset = BenchmarkDataset::kKitti;
-  std::filesystem::path root;
-  std::filesystem::path weights;
+  std::filesystem::path root;     // the dataset's folder (io/benchmark_datasets.h layouts)
+  std::filesystem::path weights;  // the backbone checkpoint (a file that exists)
   // Loop-descriptor model: loop closure on KITTI with the reference's per-sequence settings (the
   // reference runs no loop closure on the other benchmarks, so it is not used there).
   std::filesystem::path loop_weights;
   // KITTI with loop weights: the loop model's calibrated threshold instead of the reference's
   // per-sequence ones (tuned for the official DINOv2-SALAD).
   bool loop_threshold_from_model = false;
+  std::filesystem::path loop_backbone;  // dinov2_vitb14_pretrain.pth, when the loop weights lack it
   std::vector<std::string> sequences;  // empty: every sequence of the dataset
   std::vector<BenchmarkVariant> variants = {BenchmarkVariant::kScal3r};
-  std::filesystem::path out = "scal3r_benchmark";
+  std::filesystem::path out = "scal3r_benchmark";  // the output folder (created)
   // Shard i of n (0 <= i < n): the sequences at positions i, i + n, i + 2n, ... of the selection.
   int shard_index = 0, shard_count = 1;
   // Skip the sequences whose metrics.json exists; without it an output folder holding a benchmark
@@ -105,7 +106,8 @@ struct BenchmarkOptions {
   // Also write each run's report.html against its ground truth (report/run_report.h), linked
   // from results.md.
   bool report = false;
-  // Passed to every run.
+  // Passed to every run: the preprocessing's long side (0: the model's), "cpu" or "cuda", the
+  // backbone's "fp32", "bf16" or "fp16".
   int size = 0;
   std::string device = "cpu", precision = "fp32";
 

@@ -24,7 +24,8 @@ struct PointMap {
   std::vector<float> points, conf;
 };
 
-PointMap MakePointMap(const BenchmarkSequence& s, size_t i, float scale, int bump_from = 1 << 30, float bump = 0.0f) {
+PointMap MakePointMap(const BenchmarkSequence& s, size_t i, float scale, int bump_from = 1 << 30, float bump = 0.0f,
+                      int size = 224) {
   int w = 0, h = 0;
   const std::vector<float> depth = ReadSevenScenesDepth(s.depths[i], &w, &h);
   RgbImage image;
@@ -32,20 +33,22 @@ PointMap MakePointMap(const BenchmarkSequence& s, size_t i, float scale, int bum
   image.height = h;
   image.pixels.assign(static_cast<size_t>(w) * h * 3, 128);
   PointMap m;
-  m.pre = PreprocessLikeCut3r(image, 224);
+  m.pre = PreprocessLikeCut3r(image, size);
   const int nw = m.pre.image.width, nh = m.pre.image.height;
   m.points.assign(static_cast<size_t>(nw) * nh * 3, 0.0f);
   m.conf.assign(static_cast<size_t>(nw) * nh, 1.0f);
   for (int y = 0; y < nh; ++y) {
     for (int x = 0; x < nw; ++x) {
+      // The depth map resized as cv2 INTER_NEAREST does, at the pixel's position in the frame.
+      const int u = static_cast<int>(std::floor((x + m.pre.crop_left) * static_cast<double>(w) / m.pre.resized_width));
+      const int v = static_cast<int>(std::floor((y + m.pre.crop_top) * static_cast<double>(h) / m.pre.resized_height));
       const Eigen::Vector2d o = NetworkToOriginalPixel(Eigen::Vector2d(x, y), m.pre, w, h);
-      const int u = static_cast<int>(std::floor(o.x() + 0.5)), v = static_cast<int>(std::floor(o.y() + 0.5));
       float z = depth[static_cast<size_t>(v) * w + u];
       if (z <= 0.0f) z = 5.0f;  // anything: no ground truth there
       if (x >= bump_from) z += bump;
       float* p = &m.points[3 * (static_cast<size_t>(y) * nw + x)];
-      p[0] = scale * static_cast<float>((u - 320.0) * z / 525.0);
-      p[1] = scale * static_cast<float>((v - 240.0) * z / 525.0);
+      p[0] = scale * static_cast<float>((o.x() - 320.0) * z / 525.0);
+      p[1] = scale * static_cast<float>((o.y() - 240.0) * z / 525.0);
       p[2] = scale * z;
     }
   }
@@ -83,6 +86,20 @@ TEST(Benchmark, SevenScenesCloudScore) {
   // corner is outside the centre).
   EXPECT_NEAR(static_cast<double>(p.metrics.predicted_points) / 3.0, 224.0 * 224.0 * (280.0 / 480.0) * (280.0 / 480.0),
               600.0);
+
+  // At CUT3R's 512 x 384 the scored centre is exactly its 224 x 224 crop (rows 80-303, columns
+  // 144-367) of every frame.
+  BenchmarkSequenceOptions first_only;
+  first_only.max_frames = 1;
+  const BenchmarkSequence s1 = LoadBenchmarkSequence(BenchmarkDataset::kSevenScenes, root, "fire/seq-04", first_only);
+  SevenScenesCloudScorer full(s1);
+  const PointMap m512 = MakePointMap(s1, 0, 1.0f, 1 << 30, 0.0f, 512);
+  ASSERT_EQ(m512.pre.image.width, 512);
+  ASSERT_EQ(m512.pre.image.height, 384);
+  full.Add(View(m512, 0));
+  const SevenScenesScore f = full.Score(s1.ground_truth);
+  EXPECT_EQ(f.metrics.predicted_points, 224u * 224u);
+  EXPECT_LT(f.metrics.accuracy_mean, 1e-4);
 
   // Half the scale, another world frame (the run's first pose is the identity): aligned back.
   Trajectory estimate = s.ground_truth;
