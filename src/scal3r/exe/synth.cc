@@ -26,8 +26,9 @@ int RunSynth(int argc, char** argv) {
   app.add_option("--seed", o.world.seed, "World and path seed (same seed: identical frames)")->capture_default_str();
   app.add_option("--frames", o.path.frames, "Number of frames (the route is lapped as often as needed)")->capture_default_str();
   app.add_option("--size", size, "Image size WxH")->capture_default_str();
-  app.add_option("--layout", o.layout, "tartanair, tum or kitti")
-      ->check(CLI::IsMember({"tartanair", "tum", "kitti"}))->capture_default_str();
+  app.add_option("--layout", o.layout, "tartanair, tum, kitti or 7scenes (a folder named <scene>/seq-NN joins the "
+                 "scene's TestSplit.txt, for scal3r benchmark --dataset 7scenes)")
+      ->check(CLI::IsMember({"tartanair", "tum", "kitti", "7scenes"}))->capture_default_str();
   app.add_option("--out", out, "Output folder")->required();
   app.add_option("--route", o.path.route, "indoor: ring; outdoor: figure8 (default), loop");
   app.add_option("--fps", o.path.fps, "Frame rate (default: 30 indoor, 10 outdoor)");

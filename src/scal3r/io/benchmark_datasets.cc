@@ -290,6 +290,15 @@ BenchmarkSequence LoadSevenScenes(const fs::path& root, const std::string& name)
   }
   IndexStamps(&s);
   s.depth_intrinsics << 525.0, 0.0, 320.0, 0.0, 525.0, 240.0, 0.0, 0.0, 1.0;
+  // An intrinsics.txt beside the frames ("fx fy cx cy width height", as `scal3r synth` writes it)
+  // replaces them.
+  const fs::path intrinsics = dir / "intrinsics.txt";
+  if (fs::exists(intrinsics)) {
+    const auto rows = ReadNumberRows(intrinsics);
+    SCAL3R_THROW_CHECK(rows.size() == 1 && rows[0].size() == 6 && rows[0][0] > 0 && rows[0][1] > 0)
+        << intrinsics.string() << ": expected one line 'fx fy cx cy width height'";
+    s.depth_intrinsics << rows[0][0], 0.0, rows[0][2], 0.0, rows[0][1], rows[0][3], 0.0, 0.0, 1.0;
+  }
   return s;
 }
 

@@ -18,7 +18,8 @@
 //            frame-NNNNNN.color.png, .depth.proj.png (depth registered to the colour camera, uint16
 //            millimetres; 65535 and depths outside [1e-3, 10] m are invalid) and .pose.txt (4x4
 //            camera-to-world); intrinsics fx = fy = 525, cx = 320, cy = 240 (SimpleRecon's, as
-//            CUT3R uses). Sequence names are "<scene>/seq-NN".
+//            CUT3R uses) unless an intrinsics.txt beside the frames ("fx fy cx cy width height",
+//            `scal3r synth --layout 7scenes`) gives others. Sequence names are "<scene>/seq-NN".
 //
 // The frames of a sequence are its images sorted by file name. Every reader is strict: a missing
 // folder or ground-truth file, a frame / pose count mismatch, an unreadable or malformed file is a

@@ -1,6 +1,7 @@
 #include "scal3r/render/synth.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -62,8 +63,8 @@ bool SynthOptions::Check() const {
   SCAL3R_CHECK_OPTION_LT(hfov_deg, 170.0);
   SCAL3R_CHECK_OPTION_GE(noise_sigma, 0.0);
   SCAL3R_CHECK_OPTION_GE(motion_blur_samples, 0);
-  if (layout != "tartanair" && layout != "tum" && layout != "kitti") {
-    spdlog::error("invalid option: layout '{}' (tartanair, tum, kitti)", layout);
+  if (layout != "tartanair" && layout != "tum" && layout != "kitti" && layout != "7scenes") {
+    spdlog::error("invalid option: layout '{}' (tartanair, tum, kitti, 7scenes)", layout);
     return false;
   }
   return world.Check() && path.Check();
@@ -345,6 +346,18 @@ void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path&
   } else if (layout == "tartanair") {
     std::filesystem::create_directories(dir / "image_left");
     std::filesystem::create_directories(dir / "depth_left");
+  } else if (layout == "7scenes") {
+    // A folder named seq-NN joins its scene's test split (io/benchmark_datasets.h).
+    const std::string name = dir.filename().string();
+    if (name.size() > 4 && name.compare(0, 4, "seq-") == 0 &&
+        std::all_of(name.begin() + 4, name.end(), [](unsigned char c) { return std::isdigit(c); })) {
+      const std::filesystem::path split = dir.parent_path() / "TestSplit.txt";
+      const std::string line = "sequence" + std::to_string(std::stoi(name.substr(4)));
+      std::string lines = std::filesystem::exists(split) ? ReadFileToString(split) : std::string();
+      if (("\n" + lines).find("\n" + line + "\n") == std::string::npos) {
+        WriteFileAtomically(split, lines + line + "\n");
+      }
+    }
   } else {
     std::filesystem::create_directories(dir / "image_2");
   }
@@ -383,6 +396,25 @@ void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path&
       const double v[7] = {body(0, 3), body(1, 3), body(2, 3), q.x(), q.y(), q.z(), q.w()};
       for (int k = 0; k < 7; ++k) tartan_poses += (k ? " " : "") + FormatDouble(v[k]);
       tartan_poses += "\n";
+    } else if (layout == "7scenes") {
+      const std::string stem = "frame-" + Index6(i);
+      WriteImageRgb(dir / (stem + ".color.png"), f.image);
+      cv::Mat depth16(options.height, options.width, CV_16UC1);
+      for (int y = 0; y < options.height; ++y) {
+        for (int x = 0; x < options.width; ++x) {
+          // Millimetres; 0 where nothing was hit or beyond 16-bit range (7-Scenes' invalid).
+          const float d = f.depth[static_cast<size_t>(y) * options.width + x];
+          const double mm = d > 0 ? std::round(d * 1000.0) : 0.0;
+          depth16.at<uint16_t>(y, x) = mm > 0 && mm < 65535.0 ? static_cast<uint16_t>(mm) : 0;
+        }
+      }
+      const std::filesystem::path depth_path = dir / (stem + ".depth.proj.png");
+      SCAL3R_THROW_CHECK(cv::imwrite(depth_path.string(), depth16)) << depth_path.string() << ": cannot write";
+      std::string pose;
+      for (int r = 0; r < 4; ++r) {
+        for (int c = 0; c < 4; ++c) pose += FormatDouble(f.world_from_cam(r, c)) + (c < 3 ? "\t" : "\n");
+      }
+      WriteFileAtomically(dir / (stem + ".pose.txt"), pose);
     } else {
       WriteImageRgb(dir / "image_2" / (Index6(i) + ".png"), f.image);
     }
@@ -397,6 +429,8 @@ void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path&
                                                      FormatTumTrajectory(gt));
   } else if (layout == "tartanair") {
     WriteFileAtomically(dir / "pose_left.txt", tartan_poses);
+  } else if (layout == "7scenes") {
+    // The poses are per frame; intrinsics.txt (WriteSynthGroundTruth) replaces 7-Scenes' own.
   } else {
     WriteKittiTrajectory(dir / "poses.txt", gt);
     std::string times;

@@ -1,7 +1,7 @@
 // Synthetic sequences with exact ground truth (`scal3r synth`): a seeded world, a camera path that
 // laps a route, and per-frame RGB + metric depth rendered offscreen, with cheap photometric realism
 // (exposure and white-balance drift, vignetting, sensor noise, optional motion blur). Written in the
-// TartanAir, TUM RGB-D or KITTI layout, or streamed into `scal3r run` as `synth:...` input.
+// TartanAir, TUM RGB-D, KITTI or 7-Scenes layout, or streamed into `scal3r run` as `synth:...` input.
 // Everything follows from SynthOptions, which world.json records: a folder regenerates bit for bit.
 #pragma once
 
@@ -35,7 +35,9 @@ struct SynthOptions {
   bool vignetting = true;
   double noise_sigma = 2.0;        // Gaussian sensor noise, in 8-bit levels (0: off)
   int motion_blur_samples = 0;     // >1: average this many renders over half the frame interval
-  std::string layout = "tum";      // tartanair, tum, kitti (for WriteSynthDataset)
+  // tartanair, tum, kitti, 7scenes (for WriteSynthDataset; 7scenes: one sequence folder, which
+  // joins its parent's TestSplit.txt when it is named seq-NN, with intrinsics.txt for the reader).
+  std::string layout = "tum";
 
   bool Check() const;
 };

@@ -6,10 +6,12 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "scal3r/io/benchmark_datasets.h"
 #include "scal3r/io/npy.h"
 #include "scal3r/io/tartanair.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/render/synth.h"
+#include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/testing.h"
 
@@ -90,6 +92,33 @@ TEST(SynthLayouts, KittiLayoutReadsBack) {
   ExpectSamePoses(ReadKittiTrajectory(dir / "poses.txt"), SynthSequence(o).GroundTruth(), 1e-9);
   EXPECT_TRUE(std::filesystem::is_regular_file(dir / "image_2" / "000005.png"));
   EXPECT_TRUE(std::filesystem::is_regular_file(dir / "times.txt"));
+}
+
+TEST(SynthLayouts, SevenScenesLayoutReadsBackThroughTheBenchmarkReader) {
+  const auto root = testing::MakeTempDir("synth_7scenes");
+  const SynthOptions o = Tiny("indoor", "7scenes");
+  WriteSynthDataset(o, root / "office" / "seq-02");
+  WriteSynthDataset(o, root / "office" / "seq-02");  // again: the split names it once
+  EXPECT_EQ(ReadFileToString(root / "office" / "TestSplit.txt"), "sequence2\n");
+  ASSERT_EQ(ListBenchmarkSequences(BenchmarkDataset::kSevenScenes, root), std::vector<std::string>{"office/seq-02"});
+  const BenchmarkSequence b = LoadBenchmarkSequence(BenchmarkDataset::kSevenScenes, root, "office/seq-02");
+  SynthSequence s(o);
+  ExpectSamePoses(b.ground_truth, s.GroundTruth(), 1e-9);
+  // The rendering's intrinsics (intrinsics.txt), not 7-Scenes' 525 / 320 / 240.
+  EXPECT_DOUBLE_EQ(b.depth_intrinsics(0, 0), s.intrinsics().fx);
+  EXPECT_DOUBLE_EQ(b.depth_intrinsics(1, 2), s.intrinsics().cy);
+  // Depth in millimetres: within half a millimetre of the rendered one where valid.
+  int w = 0, h = 0;
+  const std::vector<float> depth = ReadSevenScenesDepth(b.depths[3], &w, &h);
+  const SynthFrame f = s.Render(3);
+  ASSERT_EQ(depth.size(), f.depth.size());
+  int valid = 0;
+  for (size_t i = 0; i < depth.size(); ++i) {
+    if (depth[i] <= 0.0f) continue;
+    ++valid;
+    EXPECT_NEAR(depth[i], f.depth[i], 5e-4) << i;
+  }
+  EXPECT_GT(valid, static_cast<int>(depth.size() / 2));
 }
 
 TEST(SynthLayouts, TartanAirLayoutReadsBackThroughTheTrainersReader) {
