@@ -33,8 +33,8 @@ std::string Lower(std::string s) {
 }
 
 // Regular files in `dir` whose lower-case name ends with one of `suffixes`, sorted by name.
+// The caller has checked that `dir` is a folder (RequireFolder).
 std::vector<fs::path> ListFiles(const fs::path& dir, const std::vector<std::string>& suffixes) {
-  SCAL3R_THROW_CHECK(fs::is_directory(dir)) << dir.string() << ": no such folder";
   std::vector<fs::path> files;
   for (const auto& entry : fs::directory_iterator(dir)) {
     if (!entry.is_regular_file()) continue;
@@ -445,6 +445,14 @@ std::string FormatSintelCam(const Eigen::Matrix4d& world_from_cam, const Eigen::
   std::memcpy(out.data() + 4, m, sizeof(m));
   std::memcpy(out.data() + 4 + sizeof(m), n, sizeof(n));
   return out;
+}
+
+std::string FormatSevenScenesPose(const Eigen::Matrix4d& world_from_cam) {
+  std::string text;
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) text += FormatDouble(world_from_cam(r, c)) + (c < 3 ? "\t" : "\n");
+  }
+  return text;
 }
 
 std::vector<float> ReadSevenScenesDepth(const fs::path& path, int* width, int* height) {

@@ -77,6 +77,9 @@ Eigen::Matrix4d ReadSintelCam(const std::filesystem::path& path, Eigen::Matrix3d
 // The bytes of a .cam file for a camera-to-world pose (tests and synthetic data).
 std::string FormatSintelCam(const Eigen::Matrix4d& world_from_cam, const Eigen::Matrix3d& intrinsics);
 
+// The text of a 7-Scenes frame-NNNNNN.pose.txt: four rows of four tab-separated numbers.
+std::string FormatSevenScenesPose(const Eigen::Matrix4d& world_from_cam);
+
 // A 7-Scenes depth map (16-bit PNG, millimetres) in metres with CUT3R's masking: 65535 -> 0, then
 // depths outside [1e-3, 10] m -> 0. Row-major [height, width].
 std::vector<float> ReadSevenScenesDepth(const std::filesystem::path& path, int* width, int* height);

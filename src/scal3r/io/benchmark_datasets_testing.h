@@ -150,11 +150,7 @@ inline void WriteMiniSequence(BenchmarkDataset dataset, const std::filesystem::p
         cv::Mat depth(480, 640, CV_16UC1, cv::Scalar(2000));
         depth(cv::Rect(0, 0, 8, 8)).setTo(65535);  // invalid corner
         cv::imwrite((dir / (stem + ".depth.proj.png")).string(), depth);
-        std::string pose;  // four rows of four, as 7-Scenes writes them
-        for (int r = 0; r < 4; ++r) {
-          for (int c = 0; c < 4; ++c) pose += FormatDouble(gt.world_from_cam[static_cast<size_t>(i)](r, c)) + (c < 3 ? "\t" : "\n");
-        }
-        WriteFileAtomically(dir / (stem + ".pose.txt"), pose);
+        WriteFileAtomically(dir / (stem + ".pose.txt"), FormatSevenScenesPose(gt.world_from_cam[static_cast<size_t>(i)]));
       }
       break;
     }

@@ -219,31 +219,26 @@ void WriteNpz(const std::filesystem::path& path, const std::map<std::string, std
         << path.string() << ": " << member << " is too large for a zip without ZIP64";
     const uint32_t crc = Crc32(bytes);
     const uint64_t offset = out.size();
+    // The fields the local header and the central directory entry share, from "version needed"
+    // to the extra field's length.
+    std::string fields;
+    AppendLe(&fields, 20, 2);    // version needed
+    AppendLe(&fields, 0, 2);     // flags
+    AppendLe(&fields, 0, 2);     // stored
+    AppendLe(&fields, 0, 2);     // time
+    AppendLe(&fields, 0x21, 2);  // date (1980-01-01)
+    AppendLe(&fields, crc, 4);
+    AppendLe(&fields, bytes.size(), 4);  // compressed
+    AppendLe(&fields, bytes.size(), 4);  // uncompressed
+    AppendLe(&fields, member.size(), 2);
+    AppendLe(&fields, 0, 2);  // extra
     AppendLe(&out, 0x04034b50, 4);  // local file header
-    AppendLe(&out, 20, 2);          // version needed
-    AppendLe(&out, 0, 2);           // flags
-    AppendLe(&out, 0, 2);           // stored
-    AppendLe(&out, 0, 2);           // time
-    AppendLe(&out, 0x21, 2);        // date (1980-01-01)
-    AppendLe(&out, crc, 4);
-    AppendLe(&out, bytes.size(), 4);
-    AppendLe(&out, bytes.size(), 4);
-    AppendLe(&out, member.size(), 2);
-    AppendLe(&out, 0, 2);
+    out += fields;
     out += member;
     out += bytes;
     AppendLe(&directory, 0x02014b50, 4);  // central directory entry
     AppendLe(&directory, 20, 2);          // version made by
-    AppendLe(&directory, 20, 2);
-    AppendLe(&directory, 0, 2);
-    AppendLe(&directory, 0, 2);
-    AppendLe(&directory, 0, 2);
-    AppendLe(&directory, 0x21, 2);
-    AppendLe(&directory, crc, 4);
-    AppendLe(&directory, bytes.size(), 4);
-    AppendLe(&directory, bytes.size(), 4);
-    AppendLe(&directory, member.size(), 2);
-    AppendLe(&directory, 0, 2);  // extra
+    directory += fields;
     AppendLe(&directory, 0, 2);  // comment
     AppendLe(&directory, 0, 2);  // disk
     AppendLe(&directory, 0, 2);  // internal attributes

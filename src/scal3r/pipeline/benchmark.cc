@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -18,6 +19,7 @@
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
 #include "scal3r/util/sha256.h"
+#include "scal3r/util/string_util.h"
 
 namespace scal3r {
 namespace {
@@ -47,15 +49,16 @@ fs::path SequenceDir(const fs::path& out, const std::string& sequence, Benchmark
   return out / "sequences" / sequence / ToString(v);
 }
 
-// metrics.json is written last and atomically: it exists and parses => the run is done.
-bool IsDone(const fs::path& metrics) {
-  if (!fs::is_regular_file(metrics)) return false;
+// metrics.json is written last and atomically: it exists and parses => the run is done, and these
+// are its metrics; nullopt otherwise.
+std::optional<Json> FinishedMetrics(const fs::path& metrics) {
+  if (!fs::is_regular_file(metrics)) return std::nullopt;
   try {
-    const Json j = Json::parse(ReadFileToString(metrics));
-    return j.contains("ate");
+    Json j = Json::parse(ReadFileToString(metrics));
+    if (j.contains("ate")) return j;
   } catch (const std::exception&) {
-    return false;
   }
+  return std::nullopt;
 }
 
 Json ReadJson(const fs::path& path) {
@@ -79,13 +82,11 @@ std::string FileSha256(const fs::path& path) {
   return sha.HexDigest();
 }
 
-// What two runs of one benchmark must share (paths may differ between machines: files are named
-// by their file name and size).
+// What two runs of one benchmark must share (paths may differ between machines: model files are
+// named by their file name and the SHA-256 of their bytes).
 Json Protocol(const BenchmarkOptions& o, const std::vector<std::string>& selection, int max_frames) {
   Json variants = Json::array();
   for (const BenchmarkVariant v : o.variants) variants.push_back(ToString(v));
-  // A model file by its name and the SHA-256 of its bytes (a retrained file of the same size
-  // differs).
   auto file = [](const fs::path& p) -> Json {
     if (p.empty()) return nullptr;
     return {{"name", p.filename().string()}, {"sha256", FileSha256(p)}};
@@ -294,12 +295,7 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
   for (const std::string& name : selection) {
     SCAL3R_THROW_CHECK(std::find(available.begin(), available.end(), name) != available.end())
         << o.root.string() << ": no " << ToString(o.dataset) << " sequence '" << name << "' (found: "
-        << [&] {
-             std::string list;
-             for (const auto& a : available) list += (list.empty() ? "" : ", ") + a;
-             return list;
-           }()
-        << ")";
+        << JoinStrings(available, ", ") << ")";
   }
   const int max_frames = o.max_frames >= 0 ? o.max_frames : (o.dataset == BenchmarkDataset::kSevenScenes ? 300 : 0);
   BenchmarkSequenceOptions frames;
@@ -345,7 +341,7 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
       for (const BenchmarkVariant variant : o.variants) {
         const fs::path dir = SequenceDir(o.out, s.name, variant);
         const int64_t n = static_cast<int64_t>(s.frames.size());
-        if (o.resume && IsDone(dir / "metrics.json")) {
+        if (o.resume && FinishedMetrics(dir / "metrics.json")) {
           ++summary.skipped;
           done += n;
           spdlog::info("{} ({}): done before, skipped", s.name, ToString(variant));
@@ -489,11 +485,12 @@ void WriteBenchmarkResults(const fs::path& dir) {
     bool any = false;
     for (const std::string& v : variants) {
       const fs::path file = dir / "sequences" / name / v / "metrics.json";
-      if (!here.count(name) || !IsDone(file)) {
+      const std::optional<Json> finished = here.count(name) ? FinishedMetrics(file) : std::nullopt;
+      if (!finished) {
         complete = false;
         continue;
       }
-      const Json m = ReadJson(file);
+      const Json& m = *finished;
       SCAL3R_THROW_CHECK(m.contains("frames") && m["frames"].is_number_integer()) << file.string() << ": no 'frames'";
       Json cell = {{"frames", m["frames"]}};
       for (const std::string& k : metrics) {
@@ -600,7 +597,6 @@ void MergeBenchmarks(const std::vector<fs::path>& shards, const fs::path& out) {
       << out.string() << ": already holds a benchmark (benchmark.json); merge into a new folder";
   Json protocol;
   std::map<std::string, fs::path> owner;
-  std::vector<std::string> order;
   for (const fs::path& shard : shards) {
     const Json s = ReadJson(shard / "benchmark.json");
     SCAL3R_THROW_CHECK(s.contains("protocol") && s.contains("sequences"))

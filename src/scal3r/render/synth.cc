@@ -10,6 +10,7 @@
 #include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
 
+#include "scal3r/io/benchmark_datasets.h"
 #include "scal3r/io/npy.h"
 #include "scal3r/io/trajectory_io.h"
 #include "scal3r/render/random.h"
@@ -330,6 +331,25 @@ void WriteSynthGroundTruth(const SynthSequence& s, const std::filesystem::path& 
   WriteFileAtomically(dir / "world.json", j.dump(2) + "\n");
 }
 
+namespace {
+
+// A 16-bit depth PNG: depth (metres, row-major width x height) x units_per_metre, rounded; 0 where
+// nothing was hit (depth <= 0) or where the value would exceed max_value.
+void WriteDepthPng16(const std::filesystem::path& path, const std::vector<float>& depth, int width, int height,
+                     double units_per_metre, double max_value) {
+  cv::Mat depth16(height, width, CV_16UC1);
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const float d = depth[static_cast<size_t>(y) * width + x];
+      const double scaled = d > 0 ? std::round(d * units_per_metre) : 0.0;
+      depth16.at<uint16_t>(y, x) = scaled > 0 && scaled <= max_value ? static_cast<uint16_t>(scaled) : 0;
+    }
+  }
+  SCAL3R_THROW_CHECK(cv::imwrite(path.string(), depth16)) << path.string() << ": cannot write";
+}
+
+}  // namespace
+
 void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path& dir,
                        const std::function<void(int64_t, int64_t)>& progress) {
   SynthSequence s(options);
@@ -371,16 +391,7 @@ void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path&
     if (layout == "tum") {
       const std::string stamp = StampName(f.timestamp_s);
       WriteImageRgb(dir / "rgb" / (stamp + ".png"), f.image);
-      cv::Mat depth16(options.height, options.width, CV_16UC1);
-      for (int y = 0; y < options.height; ++y) {
-        for (int x = 0; x < options.width; ++x) {
-          const float d = f.depth[static_cast<size_t>(y) * options.width + x];
-          const double scaled = d > 0 ? std::round(d * 5000.0) : 0.0;
-          depth16.at<uint16_t>(y, x) = scaled > 0 && scaled <= 65535.0 ? static_cast<uint16_t>(scaled) : 0;
-        }
-      }
-      const std::filesystem::path depth_path = dir / "depth" / (stamp + ".png");
-      SCAL3R_THROW_CHECK(cv::imwrite(depth_path.string(), depth16)) << depth_path.string() << ": cannot write";
+      WriteDepthPng16(dir / "depth" / (stamp + ".png"), f.depth, options.width, options.height, 5000.0, 65535.0);
       rgb_list += stamp + " rgb/" + stamp + ".png\n";
       depth_list += stamp + " depth/" + stamp + ".png\n";
     } else if (layout == "tartanair") {
@@ -399,22 +410,9 @@ void WriteSynthDataset(const SynthOptions& options, const std::filesystem::path&
     } else if (layout == "7scenes") {
       const std::string stem = "frame-" + Index6(i);
       WriteImageRgb(dir / (stem + ".color.png"), f.image);
-      cv::Mat depth16(options.height, options.width, CV_16UC1);
-      for (int y = 0; y < options.height; ++y) {
-        for (int x = 0; x < options.width; ++x) {
-          // Millimetres; 0 where nothing was hit or beyond 16-bit range (7-Scenes' invalid).
-          const float d = f.depth[static_cast<size_t>(y) * options.width + x];
-          const double mm = d > 0 ? std::round(d * 1000.0) : 0.0;
-          depth16.at<uint16_t>(y, x) = mm > 0 && mm < 65535.0 ? static_cast<uint16_t>(mm) : 0;
-        }
-      }
-      const std::filesystem::path depth_path = dir / (stem + ".depth.proj.png");
-      SCAL3R_THROW_CHECK(cv::imwrite(depth_path.string(), depth16)) << depth_path.string() << ": cannot write";
-      std::string pose;
-      for (int r = 0; r < 4; ++r) {
-        for (int c = 0; c < 4; ++c) pose += FormatDouble(f.world_from_cam(r, c)) + (c < 3 ? "\t" : "\n");
-      }
-      WriteFileAtomically(dir / (stem + ".pose.txt"), pose);
+      // Millimetres; 65535 is 7-Scenes' invalid value, so the largest kept is 65534.
+      WriteDepthPng16(dir / (stem + ".depth.proj.png"), f.depth, options.width, options.height, 1000.0, 65534.0);
+      WriteFileAtomically(dir / (stem + ".pose.txt"), FormatSevenScenesPose(f.world_from_cam));
     } else {
       WriteImageRgb(dir / "image_2" / (Index6(i) + ".png"), f.image);
     }
