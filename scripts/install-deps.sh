@@ -20,6 +20,8 @@ packages=(
   # neural network runtime and its fast BLAS (without libopenblas0-pthread libtorch falls back to
   # ATLAS and runs 3-6x slower)
   libtorch-dev libopenblas0-pthread
+  # multi-process training and benchmarks (dist/): the headers of the Gloo that libtorch's c10d links
+  libgloo-dev
   # place recognition and images
   libfaiss-dev libopencv-dev
   # offscreen rendering of synthetic worlds (scal3r synth): EGL surfaceless on Mesa's llvmpipe

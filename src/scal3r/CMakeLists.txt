@@ -1,4 +1,4 @@
-# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, export, report, render} -> nn -> pipeline/train -> exe.
+# Modules in layer order: util -> geometry -> io -> {backend, mapping, eval, export, report, render} -> {nn, dist} -> pipeline/train -> exe.
 add_subdirectory(util)
 add_subdirectory(geometry)
 add_subdirectory(io)
@@ -9,6 +9,7 @@ add_subdirectory(export)
 add_subdirectory(report)
 add_subdirectory(render)
 add_subdirectory(nn)
+add_subdirectory(dist)
 add_subdirectory(pipeline)
 add_subdirectory(train)
 add_subdirectory(exe)

@@ -47,3 +47,8 @@ scal3r_add_cli_test(embedded_model_test scal3r::io)
 if(SCAL3R_BUILD_TESTS)
   target_compile_definitions(scal3r_exe_embedded_model_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# `train` as a group of processes on loopback (Gloo): 2 x batch 2 = 1 x batch 4, resume, a killed rank.
+scal3r_add_cli_test(train_dist_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_train_dist_cli_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -212,6 +212,11 @@ int RunBench(int argc, char** argv) {
   train_cmd->add_option("--threads", train_options.threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   train_cmd->add_option("--device", train_options.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}));
   train_cmd->add_option("--json", train_options.json, "Write the figures as JSON");
+  train_cmd->add_option("--world-size", train_options.world_size, "Also run the steps data-parallel in a group of this "
+                        "many processes (and alone, in the same run; --threads each, batch per process)")
+      ->check(CLI::PositiveNumber);
+  train_cmd->add_flag("--dist-worker", train_options.dist_worker, "(internal) one rank of --world-size's group")
+      ->group("");
   BenchSynthOptions synth_options;
   CLI::App* synth = app.add_subcommand("synth", "Offscreen rendering of the synthetic worlds (frames/s per size)");
   synth->add_option("--worlds", synth_options.worlds, "Comma-separated: indoor, outdoor")->capture_default_str();

@@ -102,5 +102,25 @@ TEST(BenchCli, TrainTiny) {
   std::filesystem::remove_all(dir);
 }
 
+// --world-size 2: the same steps alone and by a group of two processes (c10d on loopback), in one call.
+TEST(BenchCli, TrainTinyAloneAndAsAGroupOfTwo) {
+  const auto dir = testing::MakeTempDir("bench_cli");
+  const testing::CliResult r = testing::RunScal3r(
+      {"bench", "train", "--configs", "tiny", "--steps", "3", "--batch", "2", "--threads", "1", "--world-size", "2",
+       "--json", (dir / "t.json").string()},
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "t.json"));
+  const auto& one = j["configs"]["tiny"]["1"];
+  const auto& two = j["configs"]["tiny"]["2"];
+  EXPECT_EQ(one["global_batch"].get<int>(), 2);
+  EXPECT_EQ(two["global_batch"].get<int>(), 4);
+  EXPECT_EQ(one["allreduce_ms_per_step"].get<double>(), 0.0);
+  EXPECT_GT(two["allreduce_ms_per_step"].get<double>(), 0.0);
+  EXPECT_GT(two["samples_per_s"].get<double>(), 0.0);
+  EXPECT_NE(r.out.find("tiny                2       2            4"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace scal3r

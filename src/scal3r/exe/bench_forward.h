@@ -35,6 +35,10 @@ struct BenchTrainOptions {
   int threads = 1;
   std::string device = "cpu";
   std::string json;
+  // > 1: the same steps by groups of 1 and of world_size processes (threads each, data-parallel
+  // over c10d on 127.0.0.1, batch per process), reported side by side with the all-reduce time.
+  int world_size = 1;
+  bool dist_worker = false;  // internal: this process is one rank of such a group (torchrun's env)
 };
 
 // Samples/s and peak RSS of training steps (forward, loss, backward, AdamW) with random weights,

@@ -1,10 +1,17 @@
 // scal3r bench train: training steps of the relative-pose tokens (random weights, random targets)
 // per configuration, against the inference forward of the same batch measured in the same run.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cstdio>
+#include <filesystem>
+#include <map>
 
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include "scal3r/dist/process_group.h"
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/train/trainer.h"
 #include "scal3r/train/training_run.h"
@@ -15,12 +22,103 @@
 
 namespace scal3r {
 
+namespace {
+
+// `bench train --world-size N`: the steps run by a group of 1 and of N processes of this binary
+// (each with --threads threads), started with torchrun's environment on 127.0.0.1; rank 0 of each
+// writes its figures as JSON, read back here into one table.
+int BenchTrainGroups(const BenchTrainOptions& options) {
+  const std::filesystem::path tmp = std::filesystem::temp_directory_path() / ("scal3r-bench-train-" + std::to_string(::getpid()));
+  std::filesystem::create_directories(tmp);
+  std::printf("scal3r bench train --world-size %d: device %s, %d thread(s) per process, %d views per sample, batch per "
+              "process; data-parallel over c10d (gloo) on 127.0.0.1\n",
+              options.world_size, options.device.c_str(), options.threads, options.views);
+  std::map<int, nlohmann::json> by_world;
+  for (const int world : {1, options.world_size}) {
+    const int port = dist::FreeLoopbackPort();
+    std::vector<pid_t> pids;
+    for (int rank = 0; rank < world; ++rank) {
+      std::vector<std::string> args = {"scal3r", "bench", "train", "--dist-worker", "--configs", options.configs,
+                                       "--steps", std::to_string(options.steps), "--batch", std::to_string(options.batch),
+                                       "--views", std::to_string(options.views), "--threads", std::to_string(options.threads),
+                                       "--device", options.device, "--json",
+                                       (tmp / ("world" + std::to_string(world) + ".json")).string()};
+      std::vector<std::string> env = {"RANK=" + std::to_string(rank), "WORLD_SIZE=" + std::to_string(world),
+                                      "LOCAL_RANK=" + std::to_string(rank), "MASTER_ADDR=127.0.0.1",
+                                      "MASTER_PORT=" + std::to_string(port)};
+      for (char** e = environ; *e != nullptr; ++e) {
+        const std::string v = *e;
+        const std::string name = v.substr(0, v.find('='));
+        if (name != "RANK" && name != "WORLD_SIZE" && name != "LOCAL_RANK" && name != "MASTER_ADDR" && name != "MASTER_PORT") {
+          env.push_back(v);
+        }
+      }
+      std::vector<char*> argv, envp;
+      for (std::string& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      for (std::string& e : env) envp.push_back(e.data());
+      envp.push_back(nullptr);
+      pid_t pid = 0;
+      SCAL3R_THROW_CHECK(posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), envp.data()) == 0)
+          << "cannot start a rank of bench train";
+      pids.push_back(pid);
+    }
+    bool ok = true;
+    for (const pid_t pid : pids) {
+      int status = 0;
+      waitpid(pid, &status, 0);
+      ok = ok && WIFEXITED(status) && WEXITSTATUS(status) == 0;
+    }
+    SCAL3R_THROW_CHECK(ok) << "a rank of the " << world << "-process group failed (its messages are above)";
+    by_world[world] = nlohmann::json::parse(ReadFileToString(tmp / ("world" + std::to_string(world) + ".json")));
+  }
+  std::filesystem::remove_all(tmp);
+  std::printf("\n%-11s %9s %7s %12s %11s %14s %11s %9s\n", "config", "processes", "batch", "global_batch", "step_ms",
+              "allreduce_ms", "samples/s", "speed-up");
+  nlohmann::ordered_json json;
+  json["device"] = options.device;
+  json["threads_per_process"] = options.threads;
+  for (const std::string& name : SplitString(options.configs, ',')) {
+    const double base = by_world[1]["configs"][name]["samples_per_s"].get<double>();
+    for (const int world : {1, options.world_size}) {
+      const nlohmann::json& c = by_world[world]["configs"][name];
+      const double sps = c["samples_per_s"].get<double>();
+      std::printf("%-11s %9d %7d %12d %11.1f %14.2f %11.3f %8.2fx\n", name.c_str(), world, c["batch"].get<int>(),
+                  c["global_batch"].get<int>(), c["train_step_ms"].get<double>(), c["allreduce_ms_per_step"].get<double>(),
+                  sps, sps / base);
+      json["configs"][name][std::to_string(world)] = c;
+    }
+  }
+  std::printf("(samples/s of the whole group; allreduce_ms: averaging the trainable tensors' gradients in 25 MiB buckets, "
+              "including the wait for the slower rank; speed-up against the 1-process run in this call)\n");
+  if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
+  return 0;
+}
+
+}  // namespace
+
 int BenchTrain(const BenchTrainOptions& options) {
+  if (options.world_size > 1 && !options.dist_worker) return BenchTrainGroups(options);
   const torch::Device device(options.device);
   torch::set_num_threads(options.threads);
-  std::printf("scal3r bench train: device %s, %d threads, %d views per sample\n", options.device.c_str(),
-              options.threads, options.views);
-  std::printf("%-11s %9s %5s %9s %11s %11s %9s %11s %9s\n", "config", "frame", "batch", "trainable", "infer_ms",
+  // One rank of a group (BenchTrainGroups): the process group from torchrun's environment.
+  std::unique_ptr<dist::ProcessGroup> group;
+  if (options.dist_worker) {
+    dist::DistOptions d;
+    dist::ReadDistEnvironment(&d);
+    d.timeout_s = 600.0;
+    if (d.enabled()) group = dist::ProcessGroup::Create(d, device);
+  }
+  // Rank 0 writes the JSON; the table is printed by a process on its own (a group's parent prints one).
+  const bool lead = group == nullptr || group->rank() == 0;
+  const int world = group == nullptr ? 1 : group->world_size();
+  const bool print = !options.dist_worker;
+  if (print) {
+    std::printf("scal3r bench train: device %s, %d threads, %d views per sample%s\n", options.device.c_str(),
+                options.threads, options.views,
+                world > 1 ? (", rank 0 of " + std::to_string(world) + " processes").c_str() : "");
+  }
+  if (print) std::printf("%-11s %9s %5s %9s %11s %11s %9s %11s %9s\n", "config", "frame", "batch", "trainable", "infer_ms",
               "step_ms", "step/inf", "samples/s", "peak_MiB");
   nlohmann::ordered_json json;
   json["device"] = options.device;
@@ -46,6 +144,19 @@ int BenchTrain(const BenchTrainOptions& options) {
     train::Trainer trainer(model, train::OptimizerOptions());
     int64_t trainable = 0;
     for (const auto& [n, p] : trainer.trainable()) trainable += p.numel();
+    if (group != nullptr) {
+      std::vector<torch::Tensor> tensors;
+      for (const auto& [n, p] : trainer.trainable()) tensors.push_back(p);
+      group->Broadcast(tensors);
+      trainer.set_gradient_hook([&group](const train::NamedTensors& t) {
+        std::vector<torch::Tensor> grads;
+        for (const auto& [n, p] : t) {
+          if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
+          grads.push_back(p.grad());
+        }
+        return group->AllReduceMean(grads);
+      });
+    }
     // Random batch: images in [-1, 1], targets a camera moving forward over points in front of it.
     std::vector<torch::Tensor> images;
     std::vector<train::ViewTarget> targets;
@@ -69,24 +180,34 @@ int BenchTrain(const BenchTrainOptions& options) {
       }
       if (k == 1) infer_s = t.ElapsedSeconds();  // the first is a warm-up
     }
-    double step_s = 0.0;
+    double step_s = 0.0, reduce_s = 0.0;
     for (int s = 0; s < steps; ++s) {
       Timer t;
-      trainer.Step(images, targets, 1.0);
-      if (s > 0 || steps == 1) step_s += t.ElapsedSeconds();
+      const train::StepStats st = trainer.Step(images, targets, 1.0);
+      if (s > 0 || steps == 1) {
+        step_s += t.ElapsedSeconds();
+        reduce_s += st.reduce_s;
+      }
     }
     step_s /= std::max(1, steps - 1);
+    reduce_s /= std::max(1, steps - 1);
+    const int global = B * world;
     const double peak = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
     char frame[32];
     std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(H), static_cast<long long>(W));
-    std::printf("%-11s %9s %5d %9lld %11.1f %11.1f %9.2f %11.3f %9.0f\n", name.c_str(), frame, B,
-                static_cast<long long>(trainable), 1e3 * infer_s, 1e3 * step_s, step_s / infer_s, B / step_s, peak);
-    json["configs"][name] = {{"frame_hw", {H, W}}, {"batch", B}, {"views", options.views}, {"trainable", trainable},
-                             {"inference_forward_ms", 1e3 * infer_s}, {"train_step_ms", 1e3 * step_s},
-                             {"step_over_inference", step_s / infer_s}, {"samples_per_s", B / step_s},
+    if (print) {
+      std::printf("%-11s %9s %5d %9lld %11.1f %11.1f %9.2f %11.3f %9.0f\n", name.c_str(), frame, B,
+                  static_cast<long long>(trainable), 1e3 * infer_s, 1e3 * step_s, step_s / infer_s, global / step_s, peak);
+    }
+    json["configs"][name] = {{"frame_hw", {H, W}}, {"batch", B}, {"global_batch", global}, {"views", options.views},
+                             {"trainable", trainable}, {"inference_forward_ms", 1e3 * infer_s},
+                             {"train_step_ms", 1e3 * step_s}, {"allreduce_ms_per_step", 1e3 * reduce_s},
+                             {"step_over_inference", step_s / infer_s}, {"samples_per_s", global / step_s},
                              {"peak_rss_mib", peak}};
   }
-  std::printf("(step: forward + loss + backward + clipping + AdamW; infer: the same forward without autograd; "
+  if (group != nullptr) group->Finish();
+  if (!lead) return 0;
+  if (print) std::printf("(step: forward + loss + backward + clipping + AdamW; infer: the same forward without autograd; "
               "peak_MiB is the process peak so far)\n");
   if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
   return 0;

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <torch/torch.h>
 
+#include "scal3r/dist/dist_options.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/pipeline/benchmark.h"
 #include "scal3r/util/file_util.h"
@@ -83,6 +84,8 @@ int RunBenchmarkCommand(int argc, char** argv) {
       ->check(CLI::IsMember({"fp32", "bf16", "fp16"}))
       ->capture_default_str();
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  // Several processes sharing the sequences: torchrun's environment, or the same as flags.
+  if (const auto code = AddDistOptions(app, &o.dist)) return *code;
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
     o.dataset = BenchmarkDatasetFromString(dataset);
@@ -116,10 +119,16 @@ int RunBenchmarkCommand(int argc, char** argv) {
       }
       line.Update(done, total);
     });
-    std::printf("%s", ReadFileToString(o.out / "results.md").c_str());
+    const bool lead = o.dist.rank == 0;  // rank 0 of a group writes the results
+    if (lead) std::printf("%s", ReadFileToString(o.out / "results.md").c_str());
     if (s.interrupted) {
       std::printf("scal3r benchmark: interrupted; the same command with --resume continues\n");
       return 130;
+    }
+    if (!lead) {
+      std::printf("scal3r benchmark: rank %d of %d: %d runs, %lld frames in %.1f s (rank 0 writes the results)\n",
+                  o.dist.rank, o.dist.world_size, s.ran, static_cast<long long>(s.frames), s.seconds);
+      return kExitSuccess;
     }
     std::printf("scal3r benchmark: %d sequences (%d runs, %d done before), %lld frames in %.1f s\n"
                 "  results in %s: results.md, results.csv, results.json; per sequence sequences/<name>/<variant>/\n",

@@ -58,6 +58,50 @@ void ExpectFiniteRow(const Json& results, const std::string& sequence, const std
   ADD_FAILURE() << "no row for " << sequence;
 }
 
+// Two processes (c10d on loopback) take the (sequence, variant) items from rank 0's store: rank 1
+// runs in a folder of its own (as on another node), rank 0 gathers every item's metrics, and the
+// results equal one process's, byte for byte.
+TEST_F(BenchmarkCli, TwoProcessesShareTheSequencesAndEqualOneRun) {
+  SCAL3R_SKIP_IF_MISSING(weights_);
+  const fs::path root = dir_ / "kitti";
+  const std::vector<std::pair<std::string, int>> sequences = {{"00", 6}, {"01", 3}, {"02", 5}, {"03", 4}, {"04", 3}};
+  for (size_t i = 0; i < sequences.size(); ++i) {
+    testing::WriteMiniSequence(BenchmarkDataset::kKitti, root, sequences[i].first, sequences[i].second, static_cast<int>(i));
+  }
+  const std::vector<std::string> variants = {"--variant", "scal3r,chain"};
+  testing::CliResult r = testing::RunScal3r(Args("kitti", root, dir_ / "one", variants), dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const int port = testing::FreeLoopbackPort();
+  std::vector<pid_t> pids;
+  for (int rank = 0; rank < 2; ++rank) {
+    std::vector<std::string> a = Args("kitti", root, dir_ / (rank == 0 ? "group" : "rank1"), variants);
+    a.insert(a.end(), {"--dist-timeout", "120"});
+    pids.push_back(testing::SpawnScal3r(a, {"RANK=" + std::to_string(rank), "WORLD_SIZE=2",
+                                            "MASTER_PORT=" + std::to_string(port)},
+                                        dir_, "rank" + std::to_string(rank)));
+  }
+  for (pid_t pid : pids) EXPECT_EQ(testing::WaitForExit(pid, 600.0), 0) << ReadFileToString(dir_ / "rank0.err")
+                                                                         << ReadFileToString(dir_ / "rank1.err");
+  EXPECT_EQ(ReadFileToString(dir_ / "group" / "results.json"), ReadFileToString(dir_ / "one" / "results.json"));
+  int by_rank1 = 0;
+  for (const auto& [name, frames] : sequences) {
+    for (const std::string v : {"scal3r", "chain"}) {
+      EXPECT_TRUE(fs::is_regular_file(dir_ / "group" / "sequences" / name / v / "metrics.json")) << name << " " << v;
+      by_rank1 += fs::is_regular_file(dir_ / "rank1" / "sequences" / name / v / "metrics.json") ? 1 : 0;
+    }
+  }
+  EXPECT_GE(by_rank1, 1) << "rank 1 ran nothing";
+  EXPECT_LT(by_rank1, 10) << "rank 0 ran nothing";
+  EXPECT_FALSE(fs::exists(dir_ / "rank1" / "results.json"));
+  EXPECT_NE(ReadFileToString(dir_ / "rank1.out").find("rank 1 of 2:"), std::string::npos);
+  // --shard and a group: refused.
+  r = testing::RunScal3r({"benchmark", "--dataset", "kitti", "--root", root.string(), "--weights", weights_.string(),
+                          "--out", (dir_ / "both").string(), "--shard", "0/2", "--world-size", "2"},
+                         dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--shard and a multi-process run"), std::string::npos) << r.err;
+}
+
 TEST_F(BenchmarkCli, KittiShardsMergeAndResumeEqualOneRun) {
   SCAL3R_SKIP_IF_MISSING(weights_);
   const fs::path root = dir_ / "kitti";

@@ -9,6 +9,8 @@
 
 #include <exception>
 
+#include "scal3r/dist/dist_options.h"
+#include "scal3r/dist/group_error.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -36,10 +38,38 @@ int RunGuarded(const std::function<int()>& body) {
   } catch (const Error& e) {
     spdlog::error("{}", e.what());
     return kExitBadInput;
+  } catch (const dist::GroupError& e) {
+    // Another process of a multi-process run failed: not bad input, and not a bug here.
+    spdlog::error("{}", e.what());
+    return kExitFailure;
   } catch (const std::exception& e) {
     spdlog::critical("internal error: {}", e.what());
     return kExitFailure;
   }
+}
+
+std::optional<int> AddDistOptions(CLI::App& app, dist::DistOptions* o) {
+  try {
+    dist::ReadDistEnvironment(o);
+  } catch (const Error& e) {
+    spdlog::error("{}", e.what());
+    return kExitBadInput;
+  }
+  app.add_option("--world-size", o->world_size, "Processes of a multi-process run (env WORLD_SIZE; 1: one process)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--rank", o->rank, "This process's rank, 0 .. world size - 1 (env RANK)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_option("--local-rank", o->local_rank, "Rank on this node: the CUDA device (env LOCAL_RANK)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_option("--master-addr", o->master_addr, "Rank 0's address, where the rendezvous store listens (env MASTER_ADDR)")
+      ->capture_default_str();
+  app.add_option("--master-port", o->master_port, "Its port (env MASTER_PORT)")->check(CLI::Range(1, 65535))
+      ->capture_default_str();
+  app.add_option("--dist-backend", o->backend, "gloo or nccl (default: nccl on CUDA when built with it, else gloo)")
+      ->check(CLI::IsMember({"gloo", "nccl"}));
+  app.add_option("--dist-timeout", o->timeout_s, "Seconds the rendezvous and each collective may take before the "
+                 "run ends with an error naming the rank")->check(CLI::PositiveNumber)->capture_default_str();
+  return std::nullopt;
 }
 
 std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv) {

@@ -62,6 +62,15 @@ class ProgressLine {
 // "error: ..." message, any other exception -> 1.
 int RunGuarded(const std::function<int()>& body);
 
+namespace dist {
+struct DistOptions;
+}
+// The multi-process flags of `train` and `benchmark` (--world-size, --rank, --local-rank,
+// --master-addr, --master-port, --dist-backend, --dist-timeout), defaulting to torchrun's
+// environment (dist::ReadDistEnvironment; flags win). Returns the exit code when the environment
+// holds a bad value (after printing the error naming it), nullopt to go on.
+std::optional<int> AddDistOptions(CLI::App& app, dist::DistOptions* options);
+
 // Parses the command line into `app`. Returns the exit code when parsing ends the command (0 for
 // --help, 2 for a usage error, after CLI11 printed the message), nullopt to go on.
 std::optional<int> ParseCommandLine(CLI::App& app, int argc, char** argv);

@@ -10,6 +10,7 @@
 #include <CLI/CLI.hpp>
 #include <torch/torch.h>
 
+#include "scal3r/dist/dist_options.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/train/backbone_training.h"
 #include "scal3r/train/training_run.h"
@@ -29,6 +30,7 @@ int RunTrain(int argc, char** argv) {
   bool no_augment = false, no_jitter = false;
   int log_every = 1;
   double max_minutes = 0.0;
+  double bucket_mb = 25.0;
   app.add_option("--data", o.data.roots, "TartanAir folders (original layout or preprocess_tartanair.py's); "
                  "every sequence below them is used")->required();
   app.add_option("--stage", stage, "relpose: the relative-pose tokens on a frozen backbone; backbone: every CUT3R "
@@ -85,7 +87,12 @@ int RunTrain(int argc, char** argv) {
   app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
   app.add_flag("--bf16", o.bf16_autocast, "CUDA: bfloat16 autocast as the reference's bf16-mixed training");
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  // Data-parallel training: torchrun's environment, or the same as flags (flags win).
+  if (const auto code = AddDistOptions(app, &o.dist)) return *code;
+  app.add_option("--bucket-mb", bucket_mb, "Gradient all-reduce bucket size (MiB)")->check(CLI::PositiveNumber)
+      ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  o.bucket_bytes = static_cast<int64_t>(bucket_mb * 1024.0 * 1024.0);
   if (no_augment) {
     o.data.aug_crop = 0;
     no_jitter = true;
@@ -121,6 +128,13 @@ int RunTrain(int argc, char** argv) {
                      r.stats.loss, r.stats.trans, r.stats.rot, r.stats.lr, r.stats.grad_norm, r.samples_per_s);
       }
     });
+    if (o.dist.enabled() && o.dist.rank != 0) {
+      std::printf("scal3r train: rank %d of %d: %lld steps, %.2f samples/s (the group's), all-reduce %.1f ms per step; "
+                  "rank 0 writes the outputs\n",
+                  o.dist.rank, o.dist.world_size, static_cast<long long>(s.steps), s.samples_per_s,
+                  1e3 * s.reduce_s_per_step);
+      return kExitSuccess;
+    }
     if (o.eval_only) {
       std::printf("scal3r train --eval-only: loss %.5f", s.initial_eval.loss);
       if (backbone) {
@@ -133,6 +147,10 @@ int RunTrain(int argc, char** argv) {
     if (backbone) {
       std::printf("scal3r train: validation depth AbsRel %.4f -> %.4f, delta1 %.4f -> %.4f\n", s.initial_eval.abs_rel,
                   s.final_eval.abs_rel, s.initial_eval.delta1, s.final_eval.delta1);
+    }
+    if (s.world_size > 1) {
+      std::printf("scal3r train: a group of %d processes, global batch %d, all-reduce %.1f ms per step\n", s.world_size,
+                  o.loader.batch_size * s.world_size, 1e3 * s.reduce_s_per_step);
     }
     std::printf("scal3r train: %lld steps (%lld this run), eval loss %.5f -> %.5f, %.2f samples/s, %.1f s\n"
                 "  outputs in %s: checkpoint.safetensors (resume), model.safetensors (scal3r run --weights), "

@@ -1,7 +1,7 @@
 # The online pipeline (libtorch through nn/).
 scal3r_add_library(NAME pipeline
   SRCS online_pipeline.cc reconstruction.cc benchmark.cc
-  PUBLIC_DEPS scal3r::nn scal3r::backend scal3r::mapping scal3r::render scal3r::export scal3r::report scal3r::eval)
+  PUBLIC_DEPS scal3r::nn scal3r::dist scal3r::backend scal3r::mapping scal3r::render scal3r::export scal3r::report scal3r::eval)
 target_precompile_headers(scal3r_pipeline REUSE_FROM scal3r_nn)
 
 # Parity with the reference's streaming loop on ../shared/fixtures/cut3r_tiny_pipeline

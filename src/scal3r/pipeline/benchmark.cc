@@ -9,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/dist/process_group.h"
 #include "scal3r/eval/reconstruction_metrics.h"
 #include "scal3r/eval/trajectory_evaluation.h"
 #include "scal3r/io/camera_intrinsics.h"
@@ -268,9 +269,10 @@ bool BenchmarkOptions::Check() const {
   return true;
 }
 
-BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
-                              const std::function<void(int64_t, int64_t, const std::string&)>& progress) {
-  SCAL3R_THROW_CHECK(options.Check()) << "invalid BenchmarkOptions";
+namespace {
+
+BenchmarkSummary RunBenchmarkIn(const BenchmarkOptions& options, dist::ProcessGroup* group,
+                                const std::function<void(int64_t, int64_t, const std::string&)>& progress) {
   SCAL3R_THROW_CHECK(fs::is_regular_file(options.weights)) << options.weights.string() << ": weights not found";
   const BenchmarkOptions& o = options;
   std::set<BenchmarkVariant> seen;
@@ -305,12 +307,13 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
   for (size_t i = static_cast<size_t>(o.shard_index); i < selection.size(); i += static_cast<size_t>(o.shard_count)) {
     mine.push_back(LoadBenchmarkSequence(o.dataset, o.root, selection[i], frames));
   }
+  const bool lead = group == nullptr || group->rank() == 0;  // owns the output folder and the results
 
   // The output folder: a new benchmark, or the same one resumed.
   const Json protocol = Protocol(o, selection, max_frames);
   const std::string shard = std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count);
   const fs::path settings = o.out / "benchmark.json";
-  if (fs::exists(settings)) {
+  if (lead && fs::exists(settings)) {
     SCAL3R_THROW_CHECK(o.resume) << o.out.string() << ": already holds a benchmark (benchmark.json); --resume continues "
                                  << "it, or choose another --out";
     const Json old = ReadJson(settings);
@@ -324,139 +327,199 @@ BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
   Json mine_names = Json::array();
   for (const BenchmarkSequence& s : mine) mine_names.push_back(s.name);
   fs::create_directories(o.out);
-  WriteFileAtomically(settings, Json{{"protocol", protocol},
-                                     {"shard", shard},
-                                     {"sequences", mine_names},
-                                     {"root", fs::absolute(o.root).string()},
-                                     {"weights", fs::absolute(o.weights).string()}}
-                                    .dump(2) + "\n");
+  if (lead) {
+    WriteFileAtomically(settings, Json{{"protocol", protocol},
+                                       {"shard", shard},
+                                       {"sequences", mine_names},
+                                       {"root", fs::absolute(o.root).string()},
+                                       {"weights", fs::absolute(o.weights).string()}}
+                                      .dump(2) + "\n");
+  }
 
+  // The work: every (sequence, variant) not finished before, in order. With a group, rank 0 decides
+  // it (its folder is the benchmark's) and every rank takes the next item from the store's counter.
+  Json todo = Json::array();
   BenchmarkSummary summary;
   summary.sequences = static_cast<int>(mine.size());
-  int64_t total = 0, done = 0;
+  int64_t total = 0;
   for (const BenchmarkSequence& s : mine) total += static_cast<int64_t>(s.frames.size() * o.variants.size());
+  int64_t done = 0;
+  for (size_t i = 0; i < mine.size(); ++i) {
+    for (size_t v = 0; v < o.variants.size(); ++v) {
+      if (lead && o.resume && FinishedMetrics(SequenceDir(o.out, mine[i].name, o.variants[v]) / "metrics.json")) {
+        ++summary.skipped;
+        done += static_cast<int64_t>(mine[i].frames.size());
+        spdlog::info("{} ({}): done before, skipped", mine[i].name, ToString(o.variants[v]));
+        continue;
+      }
+      todo.push_back({i, v});
+    }
+  }
+  if (group != nullptr) {
+    if (lead) {
+      group->Set("benchmark/todo", todo.dump());
+      group->Add("benchmark/frames", done);
+    }
+    group->WaitForAll("benchmark/setup");
+    todo = Json::parse(group->Get("benchmark/todo"));
+  }
   const Timer timer;
-  try {
-    for (const BenchmarkSequence& s : mine) {
-      for (const BenchmarkVariant variant : o.variants) {
-        const fs::path dir = SequenceDir(o.out, s.name, variant);
-        const int64_t n = static_cast<int64_t>(s.frames.size());
-        if (o.resume && FinishedMetrics(dir / "metrics.json")) {
-          ++summary.skipped;
-          done += n;
-          spdlog::info("{} ({}): done before, skipped", s.name, ToString(variant));
-          continue;
-        }
-        ReconstructionOptions r;
-        r.input = s.frames.front().parent_path();
-        r.input_files = s.frames;
-        r.weights = o.weights;
-        r.out = dir;
-        r.backbone = ResolveBackbone(r);
-        ApplyReconstructionPreset(PresetOf(o.dataset), r.backbone, &r);
-        r.size = o.size;
-        r.device = o.device;
-        r.precision = o.precision;
-        r.pipeline.pgo.background = false;  // reproducible: global solves inside the update
-        r.pipeline.enable_pgo = variant != BenchmarkVariant::kChain;
-        r.relative_pose = variant != BenchmarkVariant::kGlobalAnchor;
-        double threshold = 0.0;
-        int gap = 0;
-        const bool seq_loops = loops && variant == BenchmarkVariant::kScal3r && KittiLoopSettings(s.name, &threshold, &gap);
-        if (seq_loops) {
-          r.loop_weights = o.loop_weights;
-          r.loop_backbone = o.loop_backbone;
-          r.pipeline.loop.similarity_threshold = threshold;
-          r.pipeline.loop.temporal_gap = gap;
-          r.loop_threshold_from_model = o.loop_threshold_from_model;
-        }
-        std::unique_ptr<SevenScenesCloudScorer> clouds;
-        if (o.dataset == BenchmarkDataset::kSevenScenes) {
-          clouds = std::make_unique<SevenScenesCloudScorer>(s);
-          r.on_frame_points = [&](const FramePointMap& m) { clouds->Add(m); };
-        }
-        const std::string what = s.name + " (" + ToString(variant) + ")";
-        spdlog::info("{}: {} frames", what, n);
-        fs::remove(dir / "metrics.json");
-        const int64_t base = done;
-        const ReconstructionSummary run = RunReconstruction(r, [&](int64_t d, int64_t) {
-          if (progress) progress(base + d, total, what);
-        });
-        if (run.interrupted) {
-          // Not scored: --resume runs this sequence again.
-          summary.interrupted = true;
-          WriteBenchmarkResults(o.out);
-          summary.seconds = timer.ElapsedSeconds();
-          return summary;
-        }
-        const Trajectory trajectory = ReadTumTrajectory(dir / "trajectory.tum");
-        Json metrics = {{"sequence", s.name}, {"variant", ToString(variant)}, {"frames", n}};
-        metrics.update(ScoreTrajectory(s, trajectory, dir / "trajectory.tum"));
-        if (clouds) {
-          const SevenScenesScore c = clouds->Score(trajectory);
-          const ReconstructionMetrics& rm = c.metrics;
-          metrics.update(Json{{"accuracy_mean", rm.accuracy_mean},
-                              {"accuracy_median", rm.accuracy_median},
-                              {"completeness_mean", rm.completeness_mean},
-                              {"completeness_median", rm.completeness_median},
-                              {"nc_mean", rm.nc_mean},
-                              {"nc_median", rm.nc_median},
-                              {"nc_accuracy_mean", rm.nc_accuracy_mean},
-                              {"nc_completeness_mean", rm.nc_completeness_mean},
-                              {"points", rm.predicted_points},
-                              {"alignment_scale", c.alignment_scale},
-                              {"icp_fitness", c.icp.fitness},
-                              {"icp_iterations", c.icp.iterations}});
-        }
-        metrics["loop_closure"] = seq_loops;
-        if (seq_loops) {
-          // The threshold the run used (the loop model's with --loop-threshold-from-model).
-          const Json run_options = ReadJson(dir / "run.json").value("options", Json::object());
-          metrics["loop_settings"] = {{"threshold", run_options.value("loop_threshold", threshold)}, {"gap", gap}};
-        }
-        metrics["loops"] = run.loops;
-        metrics["keyframes"] = run.keyframes;
-        metrics["seconds"] = run.seconds;
-        metrics["fps"] = run.seconds > 0 ? static_cast<double>(run.frames) / run.seconds : 0.0;
+  const auto run_one = [&](const BenchmarkSequence& s, BenchmarkVariant variant, int64_t base) -> std::optional<Json> {
+    const fs::path dir = SequenceDir(o.out, s.name, variant);
+    const int64_t n = static_cast<int64_t>(s.frames.size());
+    ReconstructionOptions r;
+    r.input = s.frames.front().parent_path();
+    r.input_files = s.frames;
+    r.weights = o.weights;
+    r.out = dir;
+    r.backbone = ResolveBackbone(r);
+    ApplyReconstructionPreset(PresetOf(o.dataset), r.backbone, &r);
+    r.size = o.size;
+    r.device = o.device;
+    r.precision = o.precision;
+    r.pipeline.pgo.background = false;  // reproducible: global solves inside the update
+    r.pipeline.enable_pgo = variant != BenchmarkVariant::kChain;
+    r.relative_pose = variant != BenchmarkVariant::kGlobalAnchor;
+    double threshold = 0.0;
+    int gap = 0;
+    const bool seq_loops = loops && variant == BenchmarkVariant::kScal3r && KittiLoopSettings(s.name, &threshold, &gap);
+    if (seq_loops) {
+      r.loop_weights = o.loop_weights;
+      r.loop_backbone = o.loop_backbone;
+      r.pipeline.loop.similarity_threshold = threshold;
+      r.pipeline.loop.temporal_gap = gap;
+      r.loop_threshold_from_model = o.loop_threshold_from_model;
+    }
+    std::unique_ptr<SevenScenesCloudScorer> clouds;
+    if (o.dataset == BenchmarkDataset::kSevenScenes) {
+      clouds = std::make_unique<SevenScenesCloudScorer>(s);
+      r.on_frame_points = [&](const FramePointMap& m) { clouds->Add(m); };
+    }
+    const std::string what = s.name + " (" + ToString(variant) + ")";
+    spdlog::info("{}: {} frames", what, n);
+    fs::remove(dir / "metrics.json");
+    const ReconstructionSummary run = RunReconstruction(r, [&](int64_t d, int64_t) {
+      if (progress) progress(base + d, total, what);
+    });
+    if (run.interrupted) return std::nullopt;  // not scored: --resume runs this sequence again
+    const Trajectory trajectory = ReadTumTrajectory(dir / "trajectory.tum");
+    Json metrics = {{"sequence", s.name}, {"variant", ToString(variant)}, {"frames", n}};
+    metrics.update(ScoreTrajectory(s, trajectory, dir / "trajectory.tum"));
+    if (clouds) {
+      const SevenScenesScore c = clouds->Score(trajectory);
+      const ReconstructionMetrics& rm = c.metrics;
+      metrics.update(Json{{"accuracy_mean", rm.accuracy_mean},
+                          {"accuracy_median", rm.accuracy_median},
+                          {"completeness_mean", rm.completeness_mean},
+                          {"completeness_median", rm.completeness_median},
+                          {"nc_mean", rm.nc_mean},
+                          {"nc_median", rm.nc_median},
+                          {"nc_accuracy_mean", rm.nc_accuracy_mean},
+                          {"nc_completeness_mean", rm.nc_completeness_mean},
+                          {"points", rm.predicted_points},
+                          {"alignment_scale", c.alignment_scale},
+                          {"icp_fitness", c.icp.fitness},
+                          {"icp_iterations", c.icp.iterations}});
+    }
+    metrics["loop_closure"] = seq_loops;
+    if (seq_loops) {
+      // The threshold the run used (the loop model's with --loop-threshold-from-model).
+      const Json run_options = ReadJson(dir / "run.json").value("options", Json::object());
+      metrics["loop_settings"] = {{"threshold", run_options.value("loop_threshold", threshold)}, {"gap", gap}};
+    }
+    metrics["loops"] = run.loops;
+    metrics["keyframes"] = run.keyframes;
+    metrics["seconds"] = run.seconds;
+    metrics["fps"] = run.seconds > 0 ? static_cast<double>(run.frames) / run.seconds : 0.0;
+    WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
+    if (o.report) {
+      // After the metrics (the run is done whatever happens here): the ground truth with the
+      // run's own timestamps (one pose per frame), then the report, linked from metrics.json.
+      try {
+        Trajectory gt = s.ground_truth;
+        gt.timestamps_s = trajectory.timestamps_s;
+        WriteTumTrajectory(dir / "groundtruth.tum", gt);
+        ReportOptions ro;
+        ro.run_dir = dir;
+        ro.ground_truth = dir / "groundtruth.tum";
+        WriteRunReport(ro);
+        metrics["report"] = "report.html";
         WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
-        if (o.report) {
-          // After the metrics (the run is done whatever happens here): the ground truth with the
-          // run's own timestamps (one pose per frame), then the report, linked from metrics.json.
-          try {
-            Trajectory gt = s.ground_truth;
-            gt.timestamps_s = trajectory.timestamps_s;
-            WriteTumTrajectory(dir / "groundtruth.tum", gt);
-            ReportOptions ro;
-            ro.run_dir = dir;
-            ro.ground_truth = dir / "groundtruth.tum";
-            WriteRunReport(ro);
-            metrics["report"] = "report.html";
-            WriteFileAtomically(dir / "metrics.json", metrics.dump(2) + "\n");
-          } catch (const std::exception& e) {
-            spdlog::warn("{}: no report ({})", what, e.what());
+      } catch (const std::exception& e) {
+        spdlog::warn("{}: no report ({})", what, e.what());
+      }
+    }
+    spdlog::info("{}: ATE {:.4f}, RPE-t {:.4f}, RPE-r {:.4f} deg, {:.2f} fps", what, metrics["ate"].get<double>(),
+                 metrics["rpe_trans"].get<double>(), metrics["rpe_rot_deg"].get<double>(), metrics["fps"].get<double>());
+    return metrics;
+  };
+  try {
+    for (size_t k = 0;; ++k) {
+      // The next item: in order alone, from the shared counter in a group.
+      const int64_t item = group == nullptr ? static_cast<int64_t>(k) : group->Add("benchmark/next", 1) - 1;
+      if (item >= static_cast<int64_t>(todo.size())) break;
+      const BenchmarkSequence& s = mine[todo[static_cast<size_t>(item)][0].get<size_t>()];
+      const BenchmarkVariant variant = o.variants[todo[static_cast<size_t>(item)][1].get<size_t>()];
+      const int64_t n = static_cast<int64_t>(s.frames.size());
+      const int64_t base = group == nullptr ? done : group->Add("benchmark/frames", 0);
+      const std::optional<Json> metrics = run_one(s, variant, base);
+      if (!metrics) {
+        summary.interrupted = true;
+        break;
+      }
+      done += n;
+      summary.frames += n;
+      ++summary.ran;
+      if (group != nullptr) {
+        // For rank 0's folder (another node's runs are not in it): the metrics, as written.
+        group->Set("benchmark/metrics/" + std::to_string(item), metrics->dump(2) + "\n");
+        group->Add("benchmark/frames", n);
+      }
+      if (lead) WriteBenchmarkResults(o.out);
+    }
+    if (group != nullptr) {
+      // Every rank's last item finished (however long it takes), then rank 0 writes each item's
+      // metrics.json into its folder and the results.
+      group->WaitForAll("benchmark/done");
+      if (lead) {
+        for (size_t item = 0; item < todo.size(); ++item) {
+          const std::string key = "benchmark/metrics/" + std::to_string(item);
+          if (!group->Has(key)) continue;  // interrupted
+          const BenchmarkSequence& s = mine[todo[item][0].get<size_t>()];
+          const fs::path dir = SequenceDir(o.out, s.name, o.variants[todo[item][1].get<size_t>()]);
+          const std::string content = group->Get(key);
+          if (!fs::exists(dir / "metrics.json") || ReadFileToString(dir / "metrics.json") != content) {
+            fs::create_directories(dir);
+            WriteFileAtomically(dir / "metrics.json", content);
           }
         }
-        spdlog::info("{}: ATE {:.4f}, RPE-t {:.4f}, RPE-r {:.4f} deg, {:.2f} fps", what, metrics["ate"].get<double>(),
-                     metrics["rpe_trans"].get<double>(), metrics["rpe_rot_deg"].get<double>(),
-                     metrics["fps"].get<double>());
-        done += n;
-        summary.frames += n;
-        ++summary.ran;
-        WriteBenchmarkResults(o.out);
       }
     }
   } catch (...) {
     // The finished sequences' table stays current whatever failed.
-    try {
-      WriteBenchmarkResults(o.out);
-    } catch (const std::exception& e) {
-      spdlog::error("{}: could not write the results: {}", o.out.string(), e.what());
+    if (lead) {
+      try {
+        WriteBenchmarkResults(o.out);
+      } catch (const std::exception& e) {
+        spdlog::error("{}: could not write the results: {}", o.out.string(), e.what());
+      }
     }
     throw;
   }
-  WriteBenchmarkResults(o.out);
+  if (lead) WriteBenchmarkResults(o.out);
   summary.seconds = timer.ElapsedSeconds();
   return summary;
+}
+
+}  // namespace
+
+BenchmarkSummary RunBenchmark(const BenchmarkOptions& options,
+                              const std::function<void(int64_t, int64_t, const std::string&)>& progress) {
+  SCAL3R_THROW_CHECK(options.Check()) << "invalid BenchmarkOptions";
+  SCAL3R_THROW_CHECK(!options.dist.enabled() || options.shard_count == 1)
+      << "--shard and a multi-process run (WORLD_SIZE " << options.dist.world_size << "): choose one";
+  return dist::RunInGroup(options.dist, torch::Device(options.device),
+                          [&](dist::ProcessGroup* group) { return RunBenchmarkIn(options, group, progress); });
 }
 
 void WriteBenchmarkResults(const fs::path& dir) {

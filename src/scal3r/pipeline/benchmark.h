@@ -29,6 +29,7 @@
 #include <string>
 #include <vector>
 
+#include "scal3r/dist/dist_options.h"
 #include "scal3r/eval/reconstruction_metrics.h"
 #include "scal3r/io/benchmark_datasets.h"
 #include "scal3r/pipeline/reconstruction.h"
@@ -110,6 +111,12 @@ struct BenchmarkOptions {
   // backbone's "fp32", "bf16" or "fp16".
   int size = 0;
   std::string device = "cpu", precision = "fp32";
+  // A group of processes (dist.world_size > 1, one process per rank with these options): every
+  // rank takes the next unfinished (sequence, variant) from a counter in rank 0's store, so long
+  // and short sequences balance; rank 0 owns `out` (benchmark.json, --resume decisions, results)
+  // and writes every item's metrics.json into it, also those run on another node into another
+  // folder. results.json equals a single process's. Not with shard_count > 1.
+  dist::DistOptions dist;
 
   bool Check() const;
 };

@@ -1,7 +1,7 @@
 # Training: the relative-pose tokens on a frozen backbone, and CUT3R backbones from scratch (libtorch).
 scal3r_add_library(NAME train
   SRCS relpose_loss.cc cut3r_loss.cc backbone_training.cc trainer.cc tartanair_dataset.cc training_run.cc loop_training.cc adamw_util.cc
-  PUBLIC_DEPS scal3r::nn scal3r::io ${TORCH_LIBRARIES})
+  PUBLIC_DEPS scal3r::nn scal3r::dist scal3r::io ${TORCH_LIBRARIES})
 target_precompile_headers(scal3r_train REUSE_FROM scal3r_nn)
 
 # Parity with the reference's training step on ../shared/fixtures/train_tiny (or $SCAL3R_TRAIN_FIXTURE).

@@ -267,6 +267,9 @@ bool LoaderOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(batch_size, 1);
   SCAL3R_CHECK_OPTION_GE(samples_per_epoch, 1);
   SCAL3R_CHECK_OPTION_GE(workers, 0);
+  SCAL3R_CHECK_OPTION_GE(world_size, 1);
+  SCAL3R_CHECK_OPTION_GE(rank, 0);
+  SCAL3R_CHECK_OPTION_LT(rank, world_size);
   return true;
 }
 
@@ -282,7 +285,7 @@ BatchLoader::~BatchLoader() {
 }
 
 int64_t BatchLoader::batches_per_epoch() const {
-  return std::max<int64_t>(1, options_.samples_per_epoch / options_.batch_size);
+  return std::max<int64_t>(1, options_.samples_per_epoch / (int64_t{options_.batch_size} * options_.world_size));
 }
 
 TrainBatch BatchLoader::Build(int64_t epoch, int64_t b) const {
@@ -297,11 +300,14 @@ TrainBatch BatchLoader::Build(int64_t epoch, int64_t b) const {
   std::mt19937_64 batch_rng(Mix(Mix(options_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(b) + 1));
   const auto& res = dataset_.options().resolutions;
   const auto [W, H] = res[static_cast<size_t>(UniformInt(batch_rng, 0, static_cast<int64_t>(res.size()) - 1))];
+  // Sample k of the global batch, each with its own generator; this rank builds its slice.
+  const int64_t global = int64_t{options_.batch_size} * options_.world_size;
+  const int64_t first = int64_t{options_.rank} * options_.batch_size;
   std::vector<TrainSample> samples;
-  for (int k = 0; k < options_.batch_size; ++k) {
-    const int64_t slot = (b * options_.batch_size + k) % options_.samples_per_epoch;
+  for (int64_t k = 0; k < first + options_.batch_size; ++k) {
+    const int64_t slot = (b * global + k) % options_.samples_per_epoch;
     std::mt19937_64 rng(Mix(batch_rng(), static_cast<uint64_t>(k)));
-    samples.push_back(dataset_.Get(order[static_cast<size_t>(slot) % order.size()], W, H, rng));
+    if (k >= first) samples.push_back(dataset_.Get(order[static_cast<size_t>(slot) % order.size()], W, H, rng));
   }
   return MakeBatch(std::move(samples), device_);
 }

@@ -107,14 +107,20 @@ class TartanAirDataset {
 TrainBatch MakeBatch(std::vector<TrainSample> samples, const torch::Device& device);
 
 struct LoaderOptions {
-  int batch_size = 8;
+  int batch_size = 8;                // samples per step of this process
   int64_t samples_per_epoch = 4000;  // the reference's "4000 @" resizing
   int workers = 2;                   // batches prepared ahead on worker threads
   uint64_t seed = 0;
+  // Data-parallel training: the global batch of a step is batch_size * world_size samples and this
+  // process builds the slice [rank * batch_size, (rank + 1) * batch_size) of it (as a distributed
+  // sampler gives each rank a disjoint part of the epoch's order). The slices of all ranks together
+  // are exactly the batch one process builds with batch_size * world_size.
+  int rank = 0, world_size = 1;
   bool Check() const;
 };
 
-// Batches of one epoch in a fixed order; batch b of epoch e depends only on (seed, e, b).
+// Batches of one epoch in a fixed order; batch b of epoch e depends only on (seed, e, b) (and the
+// global batch size).
 class BatchLoader {
  public:
   BatchLoader(const TartanAirDataset& dataset, const LoaderOptions& options, const torch::Device& device);

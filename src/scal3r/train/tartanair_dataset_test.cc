@@ -142,6 +142,57 @@ TEST(BatchLoader, AnEpochShorterThanTheDatasetStillDrawsFromEverySequence) {
   std::filesystem::remove_all(root);
 }
 
+// Data-parallel loading: rank r of n with batch b builds samples [r b, (r + 1) b) of the global
+// batch that one process builds with batch n b, image for image; the ranks' slices are disjoint.
+TEST(BatchLoader, RankSlicesTogetherAreTheGlobalBatch) {
+  const auto root = testing::MakeTempDir("loader_ranks");
+  WriteTinySequences(root);
+  DatasetOptions d;
+  d.roots = {root};
+  d.resolutions = {{16, 12}, {12, 8}};
+  d.sampler.num_views = 2;
+  const TartanAirDataset dataset(d);
+  LoaderOptions whole;
+  whole.batch_size = 6;
+  whole.samples_per_epoch = 12;
+  whole.workers = 0;
+  whole.seed = 7;
+  BatchLoader one(dataset, whole, torch::kCPU);
+  std::vector<std::unique_ptr<BatchLoader>> ranks;
+  for (int r = 0; r < 3; ++r) {
+    LoaderOptions l = whole;
+    l.batch_size = 2;
+    l.rank = r;
+    l.world_size = 3;
+    ranks.push_back(std::make_unique<BatchLoader>(dataset, l, torch::kCPU));
+  }
+  ASSERT_EQ(one.batches_per_epoch(), 2);
+  for (const auto& r : ranks) ASSERT_EQ(r->batches_per_epoch(), 2);
+  for (int64_t epoch = 0; epoch < 2; ++epoch) {
+    one.StartEpoch(epoch);
+    for (const auto& r : ranks) r->StartEpoch(epoch);
+    for (int64_t b = 0; b < 2; ++b) {
+      const TrainBatch global = one.Next();
+      for (int r = 0; r < 3; ++r) {
+        const TrainBatch part = ranks[static_cast<size_t>(r)]->Next();
+        ASSERT_EQ(part.width, global.width);
+        for (size_t v = 0; v < global.images.size(); ++v) {
+          EXPECT_TRUE(torch::equal(part.images[v], global.images[v].narrow(0, 2 * r, 2))) << epoch << " " << b << " " << r;
+          EXPECT_TRUE(torch::equal(part.targets[v].camera_pose, global.targets[v].camera_pose.narrow(0, 2 * r, 2)));
+        }
+        for (int k = 0; k < 2; ++k) {
+          EXPECT_EQ(part.samples[static_cast<size_t>(k)].views.frames, global.samples[static_cast<size_t>(2 * r + k)].views.frames);
+        }
+      }
+    }
+  }
+  LoaderOptions bad = whole;
+  bad.world_size = 2;
+  bad.rank = 2;
+  EXPECT_FALSE(bad.Check());
+  std::filesystem::remove_all(root);
+}
+
 }  // namespace
 }  // namespace train
 }  // namespace scal3r

@@ -134,6 +134,7 @@ void Trainer::ApplyGradients(const torch::Tensor& loss, StepStats* stats) {
   SCAL3R_THROW_CHECK(std::isfinite(loss.item<double>())) << "non-finite training loss at step " << step_;
   optimizer_->zero_grad();
   loss.backward();
+  if (gradient_hook_) stats->reduce_s = gradient_hook_(trainable_);
   const GradientClip clip = ClipGradientNorm(trainable_, options_.clip_grad_norm, step_);
   stats->grad_norm = clip.norm;
   stats->clip_coef = clip.coef;

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <utility>
@@ -69,6 +70,7 @@ struct StepStats {
   double lr = 0.0;
   double grad_norm = 0.0;  // before clipping
   double clip_coef = 1.0;
+  double reduce_s = 0.0;  // in the gradient hook
 };
 
 // AdamW over the trainable tensors with the two parameter groups.
@@ -88,6 +90,10 @@ class Trainer {
   StepStats StepBackbone(const std::vector<torch::Tensor>& images, const std::vector<BackboneTarget>& targets,
                          const torch::Tensor& is_metric, double epoch_f, Cut3rLoss* loss = nullptr);
   TrainStage stage() const { return stage_; }
+  // Called with the trainable tensors after backward and before clipping (data-parallel training:
+  // the all-reduce that averages their gradients over the processes); returns seconds spent, which
+  // StepStats::reduce_s reports.
+  void set_gradient_hook(std::function<double(const NamedTensors&)> hook) { gradient_hook_ = std::move(hook); }
 
   nn::Cut3rModel& model() { return model_; }
   const NamedTensors& trainable() const { return trainable_; }
@@ -118,6 +124,7 @@ class Trainer {
   NamedTensors trainable_;
   std::vector<std::string> decay_, no_decay_;
   std::unique_ptr<torch::optim::AdamW> optimizer_;
+  std::function<double(const NamedTensors&)> gradient_hook_;
   int64_t step_ = 0;
 };
 

@@ -4,6 +4,8 @@
 #include <regex>
 #include <set>
 
+#include <unistd.h>
+
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/io/safetensors.h"
 #include "scal3r/nn/cut3r_loader.h"
@@ -132,38 +134,89 @@ std::string WithRelativePose(const std::string& s) {
   return s.substr(0, close) + ", output_mode='pts3d+pose+relative_pose'" + s.substr(close);
 }
 
-TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<void(const StepReport&)>& progress) {
-  SCAL3R_THROW_CHECK(o.Check()) << "invalid TrainingRunOptions";
+namespace {
+
+// Rank 0's file on every rank: the path itself on rank 0 (and without a group), elsewhere a copy
+// received through the group into `dir`.
+std::filesystem::path FileFromRankZero(dist::ProcessGroup* group, const std::filesystem::path& path,
+                                       const std::filesystem::path& dir) {
+  if (group == nullptr) return path;
+  std::vector<uint8_t> bytes;
+  if (group->rank() == 0) {
+    SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(path)) << path.string() << ": not found";
+    const std::string content = ReadFileToString(path);
+    bytes.assign(content.begin(), content.end());
+  }
+  bytes = group->BroadcastBytes(bytes, 0);
+  if (group->rank() == 0) return path;
+  std::filesystem::create_directories(dir);
+  const std::filesystem::path copy = dir / path.filename();
+  WriteFileAtomically(copy, std::string(bytes.begin(), bytes.end()));
+  return copy;
+}
+
+// A folder removed when the run ends.
+struct TempDir {
+  std::filesystem::path path;
+  ~TempDir() {
+    std::error_code ec;
+    if (!path.empty()) std::filesystem::remove_all(path, ec);
+  }
+};
+
+TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup* group,
+                                 const std::function<void(const StepReport&)>& progress) {
   const bool backbone = o.stage == TrainStage::kBackbone;
+  const bool lead = group == nullptr || group->rank() == 0;  // validates and writes `out`
+  const int world = group == nullptr ? 1 : group->world_size();
   const bool from_scratch = backbone && !o.resume && o.init.empty() && !o.model.empty();
   SCAL3R_THROW_CHECK(o.model.empty() || backbone) << "--model builds a backbone from scratch: it needs --stage backbone";
   SCAL3R_THROW_CHECK(o.model.empty() || o.init.empty()) << "give either --init or --model, not both";
   SCAL3R_THROW_CHECK(!o.freeze_encoder || backbone) << "--freeze-encoder is for --stage backbone";
   SCAL3R_THROW_CHECK(!o.eval_only || (!o.val_roots.empty() && !o.resume)) << "--eval-only needs --val-data and no --resume";
+  SCAL3R_THROW_CHECK(!o.eval_only || world == 1) << "--eval-only runs in one process (WORLD_SIZE 1)";
   SCAL3R_THROW_CHECK(o.resume || from_scratch || std::filesystem::is_regular_file(o.init))
       << (o.init.empty() ? std::string("--init (or, for --stage backbone, --model)") : o.init.string() + ": initial checkpoint")
       << " not found";
   const std::string scratch_string = from_scratch ? BackboneModelString(o.model) : std::string();
-  const torch::Device device(o.device);
+  torch::Device device(o.device);
+  if (group != nullptr && device.is_cuda()) device = torch::Device(torch::kCUDA, static_cast<int8_t>(o.dist.local_rank));
   SCAL3R_THROW_CHECK(!o.bf16_autocast || device.is_cuda()) << "--bf16 needs --device cuda";
   const auto ckpt_path = o.out / "checkpoint.safetensors";
-  SCAL3R_THROW_CHECK(!o.resume || std::filesystem::is_regular_file(ckpt_path))
+  SCAL3R_THROW_CHECK(!lead || !o.resume || std::filesystem::is_regular_file(ckpt_path))
       << ckpt_path.string() << ": nothing to resume from";
+  // Resumed: rank 0's checkpoint (and model file, when it is the initial one) on every rank.
+  TempDir received;
+  if (group != nullptr && !lead) {
+    received.path = std::filesystem::temp_directory_path() /
+                    ("scal3r-train-rank" + std::to_string(group->rank()) + "-" + std::to_string(::getpid()));
+  }
+  std::filesystem::path resume_ckpt = ckpt_path, init = o.init;
   if (o.resume) {
-    // The stage of the checkpoint (checkpoints before the backbone stage existed are relpose ones).
+    resume_ckpt = FileFromRankZero(group, ckpt_path, received.path);
+    if (init.empty()) init = FileFromRankZero(group, o.out / "model.safetensors", received.path);
+    // The stage and world size of the checkpoint (checkpoints before the backbone stage existed
+    // are relpose ones; before multi-process training, world size 1).
     std::string stored_stage = "relpose";
-    for (const auto& [k, v] : LoadCheckpoint(ckpt_path).metadata) {
+    int stored_world = 1;
+    for (const auto& [k, v] : LoadCheckpoint(resume_ckpt).metadata) {
       if (k != "scal3r_train") continue;
       const auto meta = nlohmann::json::parse(v, nullptr, /*allow_exceptions=*/false);
-      if (meta.is_object() && meta.contains("options")) stored_stage = meta["options"].value("stage", stored_stage);
+      if (meta.is_object() && meta.contains("options")) {
+        stored_stage = meta["options"].value("stage", stored_stage);
+        if (meta["options"].contains("dist")) stored_world = meta["options"]["dist"].value("world_size", 1);
+      }
     }
     SCAL3R_THROW_CHECK(stored_stage == TrainStageName(o.stage))
         << ckpt_path.string() << ": a --stage " << stored_stage << " checkpoint, resumed as --stage " << TrainStageName(o.stage);
+    SCAL3R_THROW_CHECK(stored_world == world)
+        << ckpt_path.string() << ": written by a group of " << stored_world << " process(es), resumed by " << world
+        << " (the global batch and the epoch's slices would differ): resume with WORLD_SIZE=" << stored_world;
   }
   // Data first: bad folders fail before any model work (and before the output folder exists).
   const TartanAirDataset dataset(o.data);
   std::unique_ptr<TartanAirDataset> val_dataset;
-  if (!o.val_roots.empty()) {
+  if (!o.val_roots.empty() && lead) {
     DatasetOptions v = o.data;
     v.roots = o.val_roots;
     v.resolutions = {o.data.resolutions.front()};
@@ -171,7 +224,7 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     v.color_jitter = false;
     val_dataset = std::make_unique<TartanAirDataset>(v);
   }
-  std::filesystem::create_directories(o.out);
+  if (lead) std::filesystem::create_directories(o.out);
 
   // The model: from scratch, or the checkpoint (relative-pose stage: with relative-pose tensors
   // added to a plain CUT3R).
@@ -183,10 +236,8 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     model = nn::Cut3rModel(nn::Cut3rConfig::FromModelString(model_string));
     InitializeFromScratch(model);
     model->to(device);
-    spdlog::info("backbone from scratch: {} parameters", nn::CountParameters(*model));
+    if (lead) spdlog::info("backbone from scratch: {} parameters", nn::CountParameters(*model));
   } else {
-    std::filesystem::path init = o.init;
-    if (o.resume && init.empty()) init = o.out / "model.safetensors";
     const Checkpoint init_ckpt = LoadCheckpoint(init);
     const auto stored = init_ckpt.ModelString();
     SCAL3R_THROW_CHECK(stored.has_value()) << init.string() << ": no model string (args/model or metadata 'model')";
@@ -196,7 +247,7 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     load.device = device;
     load.allow_missing_relative_pose = true;
     nn::LoadedCut3r loaded = nn::LoadCut3r(init_ckpt, load);
-    if (loaded.initialised_relative_pose && !backbone) {
+    if (loaded.initialised_relative_pose && !backbone && lead) {
       spdlog::info("{}: plain CUT3R checkpoint; relative-pose tensors initialised", init.string());
     }
     model = loaded.model;
@@ -213,19 +264,44 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
   nlohmann::json state;
   int64_t start_epoch = 0, start_batch = 0;
   if (o.resume) {
-    state = trainer.LoadCheckpoint(ckpt_path);
+    state = trainer.LoadCheckpoint(resume_ckpt);
     start_epoch = state.value("next_epoch", int64_t{0});
     start_batch = state.value("next_batch", int64_t{0});
-    spdlog::info("resuming {} at step {} (epoch {}, batch {})", ckpt_path.string(), trainer.step(), start_epoch, start_batch);
+    if (lead) {
+      spdlog::info("resuming {} at step {} (epoch {}, batch {})", ckpt_path.string(), trainer.step(), start_epoch, start_batch);
+    }
+  }
+  if (group != nullptr) {
+    // Every rank starts from rank 0's trainable tensors and averages its gradients with the others.
+    std::vector<torch::Tensor> tensors;
+    for (const auto& [name, p] : trainer.trainable()) tensors.push_back(p);
+    group->Broadcast(tensors, 0, o.bucket_bytes);
+    trainer.set_gradient_hook([group, &o](const NamedTensors& trainable) {
+      std::vector<torch::Tensor> grads;
+      for (const auto& [name, p] : trainable) {
+        if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // reached on another rank
+        grads.push_back(p.grad());
+      }
+      return group->AllReduceMean(grads, o.bucket_bytes);
+    });
+    if (lead) {
+      spdlog::info("data-parallel training: {} processes ({}), global batch {} = {} x {}", world, group->backend(),
+                   o.loader.batch_size * world, world, o.loader.batch_size);
+    }
   }
   // CUDA bfloat16 autocast for the rest of the run (checked above: --bf16 needs CUDA).
   const nn::AutocastScope autocast(o.bf16_autocast ? nn::Precision::kBf16 : nn::Precision::kFp32, device);
 
-  BatchLoader loader(dataset, o.loader, device);
+  LoaderOptions loader_options = o.loader;
+  loader_options.rank = group == nullptr ? 0 : group->rank();
+  loader_options.world_size = world;
+  BatchLoader loader(dataset, loader_options, device);
   const int64_t per_epoch = loader.batches_per_epoch();
   const int64_t epochs = static_cast<int64_t>(std::ceil(o.optimizer.epochs));
+  const int64_t global_batch = int64_t{o.loader.batch_size} * world;
   TrainingRunSummary summary;
-  // Fixed validation batches before, during and after.
+  summary.world_size = world;
+  // Fixed validation batches before, during and after (rank 0 only).
   std::vector<TrainBatch> val_batches;
   if (val_dataset) {
     LoaderOptions vl = o.loader;
@@ -235,13 +311,20 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     BatchLoader val_loader(*val_dataset, vl, device);
     val_loader.StartEpoch(0, 0);
     for (int b = 0; b < o.val_batches; ++b) val_batches.push_back(val_loader.Next());
-  } else {
+  } else if (lead) {
     loader.StartEpoch(0, 0);
     val_batches.push_back(loader.Next());
   }
-  summary.initial_eval = Evaluate(trainer, val_batches, o.metric);
-  summary.initial_eval_loss = summary.initial_eval.loss;
-  const nlohmann::json options_json = OptionsJson(o);
+  if (lead) {
+    summary.initial_eval = Evaluate(trainer, val_batches, o.metric);
+    summary.initial_eval_loss = summary.initial_eval.loss;
+  }
+  const nlohmann::json options_json = [&] {
+    nlohmann::json j = OptionsJson(o);
+    j["dist"] = {{"world_size", world}, {"backend", group == nullptr ? std::string() : group->backend()},
+                 {"global_batch", global_batch}};
+    return j;
+  }();
   if (o.eval_only) {
     summary.final_eval = summary.initial_eval;
     summary.final_eval_loss = summary.initial_eval_loss;
@@ -253,18 +336,23 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
     return summary;
   }
   const auto save = [&](int64_t next_epoch, int64_t next_batch) {
+    if (!lead) return;
     nlohmann::json extra = {{"next_epoch", next_epoch}, {"next_batch", next_batch}, {"options", options_json}};
     trainer.SaveCheckpoint(ckpt_path, model_string, extra);
     WriteMergedModel(o.out / "model.safetensors", trainer.model(), model_string, o.data.resolutions.front());
   };
-  std::ofstream log(o.out / "log.jsonl", o.resume ? std::ios::app : std::ios::trunc);
-  SCAL3R_THROW_CHECK(log.good()) << (o.out / "log.jsonl").string() << ": cannot write";
+  std::ofstream log;
+  if (lead) {
+    log.open(o.out / "log.jsonl", o.resume ? std::ios::app : std::ios::trunc);
+    SCAL3R_THROW_CHECK(log.good()) << (o.out / "log.jsonl").string() << ": cannot write";
+  }
   const auto log_eval = [&](const EvalResult& r) {
     log << nlohmann::json({{"step", trainer.step()}, {"eval", EvalJson(r, o.stage)}}).dump() << "\n" << std::flush;
   };
-  if (!o.resume) log_eval(summary.initial_eval);
+  if (!o.resume && lead) log_eval(summary.initial_eval);
   const Timer total;
   int64_t samples = 0;
+  double reduce_s = 0.0;
   bool done = false;
   for (int64_t epoch = start_epoch; epoch < epochs && !done; ++epoch) {
     const int64_t first = epoch == start_epoch ? start_batch : 0;
@@ -274,46 +362,69 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
       const TrainBatch batch = loader.Next();
       const double epoch_f = static_cast<double>(epoch) + static_cast<double>(it) / static_cast<double>(per_epoch);
       StepReport report;
-      nlohmann::json line = {{"epoch", epoch}, {"iteration", it}, {"epoch_f", epoch_f}};
       if (backbone) {
         report.stats = trainer.StepBackbone(batch.images, MakeBackboneTargets(batch.images, batch.targets),
                                             IsMetric(batch, o.metric).to(device), epoch_f);
-        line["points"] = report.stats.points;
-        line["pose"] = report.stats.pose;
-        line["rgb"] = report.stats.rgb;
       } else {
         report.stats = trainer.Step(batch.images, batch.targets, epoch_f);
-        line["trans"] = report.stats.trans;
-        line["rot"] = report.stats.rot;
+      }
+      // The time budget is rank 0's clock; every rank stops at the same step.
+      bool out_of_time = lead && o.max_seconds > 0.0 && total.ElapsedSeconds() >= o.max_seconds;
+      if (group != nullptr) {
+        // The loss terms as the mean over the ranks (for the log), and rank 0's decision to stop.
+        StepStats& st = report.stats;
+        torch::Tensor t = torch::tensor({st.loss, st.trans, st.rot, st.points, st.pose, st.rgb, out_of_time ? 1.0 : 0.0},
+                                        torch::TensorOptions().dtype(torch::kFloat64)).to(device);
+        group->AllReduceSum(t);
+        t = t.cpu() / static_cast<double>(world);
+        const auto a = t.accessor<double, 1>();
+        st.loss = a[0], st.trans = a[1], st.rot = a[2], st.points = a[3], st.pose = a[4], st.rgb = a[5];
+        out_of_time = a[6] > 0.0;
+        reduce_s += st.reduce_s;
       }
       report.epoch = epoch;
       report.iteration = it;
       report.step = trainer.step();
-      samples += o.loader.batch_size;
-      report.samples_per_s = static_cast<double>(o.loader.batch_size) / step_timer.ElapsedSeconds();
+      samples += global_batch;
+      report.samples_per_s = static_cast<double>(global_batch) / step_timer.ElapsedSeconds();
       ++summary.steps_this_run;
-      line["step"] = report.step;
-      line["loss"] = report.stats.loss;
-      line["lr"] = report.stats.lr;
-      line["grad_norm"] = report.stats.grad_norm;
-      line["resolution"] = {batch.width, batch.height};
-      line["samples_per_s"] = report.samples_per_s;
-      log << line.dump() << "\n" << std::flush;
-      if (progress) progress(report);
+      if (lead) {
+        nlohmann::json line = {{"epoch", epoch}, {"iteration", it}, {"epoch_f", epoch_f}};
+        if (backbone) {
+          line["points"] = report.stats.points;
+          line["pose"] = report.stats.pose;
+          line["rgb"] = report.stats.rgb;
+        } else {
+          line["trans"] = report.stats.trans;
+          line["rot"] = report.stats.rot;
+        }
+        line["step"] = report.step;
+        line["loss"] = report.stats.loss;
+        line["lr"] = report.stats.lr;
+        line["grad_norm"] = report.stats.grad_norm;
+        line["resolution"] = {batch.width, batch.height};
+        line["samples_per_s"] = report.samples_per_s;
+        if (group != nullptr) line["allreduce_s"] = report.stats.reduce_s;
+        log << line.dump() << "\n" << std::flush;
+        if (progress) progress(report);
+      }
       const bool last_of_epoch = it + 1 == per_epoch;
-      done = (o.max_steps > 0 && trainer.step() >= o.max_steps) ||
-             (o.max_seconds > 0.0 && total.ElapsedSeconds() >= o.max_seconds);
+      done = (o.max_steps > 0 && trainer.step() >= o.max_steps) || out_of_time;
       const int64_t next_epoch = last_of_epoch ? epoch + 1 : epoch, next_batch = last_of_epoch ? 0 : it + 1;
       if (done || (o.save_every > 0 && trainer.step() % o.save_every == 0) || (o.save_every == 0 && last_of_epoch)) {
         save(next_epoch, next_batch);
       }
-      if (o.eval_every > 0 && trainer.step() % o.eval_every == 0 && !done) log_eval(Evaluate(trainer, val_batches, o.metric));
+      if (o.eval_every > 0 && trainer.step() % o.eval_every == 0 && !done && lead) {
+        log_eval(Evaluate(trainer, val_batches, o.metric));
+      }
       if (done) break;
     }
   }
   summary.seconds = total.ElapsedSeconds();
   summary.steps = trainer.step();
   summary.samples_per_s = summary.seconds > 0 ? static_cast<double>(samples) / summary.seconds : 0.0;
+  summary.reduce_s_per_step = summary.steps_this_run > 0 ? reduce_s / static_cast<double>(summary.steps_this_run) : 0.0;
+  if (!lead) return summary;
   summary.final_eval = Evaluate(trainer, val_batches, o.metric);
   summary.final_eval_loss = summary.final_eval.loss;
   log_eval(summary.final_eval);
@@ -330,9 +441,18 @@ TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<
                                         {"initial_eval", EvalJson(summary.initial_eval, o.stage)},
                                         {"final_eval", EvalJson(summary.final_eval, o.stage)},
                                         {"samples_per_s", summary.samples_per_s}, {"seconds", summary.seconds},
+                                        {"world_size", world}, {"allreduce_s_per_step", summary.reduce_s_per_step},
                                         {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)}}}};
   WriteFileAtomically(o.out / "train.json", report.dump(2) + "\n");
   return summary;
+}
+
+}  // namespace
+
+TrainingRunSummary RunTraining(const TrainingRunOptions& o, const std::function<void(const StepReport&)>& progress) {
+  SCAL3R_THROW_CHECK(o.Check()) << "invalid TrainingRunOptions";
+  return dist::RunInGroup(o.dist, torch::Device(o.device),
+                          [&](dist::ProcessGroup* group) { return RunTrainingIn(o, group, progress); });
 }
 
 }  // namespace train

@@ -16,6 +16,7 @@
 #include <functional>
 #include <string>
 
+#include "scal3r/dist/process_group.h"
 #include "scal3r/train/tartanair_dataset.h"
 #include "scal3r/train/trainer.h"
 
@@ -47,6 +48,14 @@ struct TrainingRunOptions {
   int64_t save_every = 0;      // steps between checkpoints (0: once per epoch)
   std::string device = "cpu";
   bool bf16_autocast = false;  // CUDA only: the decoder in bfloat16 autocast (the reference's bf16-mixed)
+  // Data-parallel training over dist.world_size processes (one per rank, each with these options):
+  // rank 0's initial trainable tensors are broadcast, each rank builds its slice of the global batch
+  // of loader.batch_size * world_size samples, gradients are averaged by a bucketed all-reduce before
+  // clipping, and only rank 0 validates and writes `out` (--resume: rank 0's checkpoint reaches the
+  // others through the group, so `out` need not be shared; --data and --init must exist on every
+  // rank). With CUDA each rank uses device cuda:local_rank.
+  dist::DistOptions dist;
+  int64_t bucket_bytes = 25 << 20;  // of the gradient all-reduce (torch DDP's default bucket)
   bool Check() const;
 };
 
@@ -61,8 +70,10 @@ struct TrainingRunSummary {
   int64_t steps_this_run = 0;
   double initial_eval_loss = 0.0, final_eval_loss = 0.0;
   EvalResult initial_eval, final_eval;
-  double samples_per_s = 0.0;
+  double samples_per_s = 0.0;  // of the whole group
   double seconds = 0.0;
+  double reduce_s_per_step = 0.0;  // the gradient all-reduce (0 in one process)
+  int world_size = 1;
 };
 
 // Adds "+relative_pose" to the output_mode of a CUT3R model string (unchanged when present).
@@ -70,8 +81,8 @@ std::string WithRelativePose(const std::string& model_string);
 
 struct StepReport {
   int64_t epoch = 0, iteration = 0, step = 0;
-  StepStats stats;
-  double samples_per_s = 0.0;
+  StepStats stats;  // loss terms: the mean over the ranks
+  double samples_per_s = 0.0;  // of the whole group
 };
 
 // Throws scal3r::Error for bad data (no sequence, missing depth, unreadable file, pose count
