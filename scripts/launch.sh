@@ -26,19 +26,26 @@ fi
 n="$1"; shift
 mkdir -p "$logs"
 pids=()
-trap 'kill -TERM "${pids[@]}" 2>/dev/null || true' INT TERM
+# Each rank in its own session: a Ctrl-C reaches only this script, which passes it on once to every
+# rank (the first one stops them cleanly with their outputs written, a second one aborts them).
+trap 'kill -INT "${pids[@]}" 2>/dev/null || true' INT
+trap 'kill -TERM "${pids[@]}" 2>/dev/null || true' TERM
 for ((r = 0; r < n; r++)); do
   if [ "$r" -eq 0 ]; then
-    RANK=0 LOCAL_RANK=0 WORLD_SIZE="$n" MASTER_ADDR=127.0.0.1 MASTER_PORT="$port" "$@" &
+    RANK=0 LOCAL_RANK=0 WORLD_SIZE="$n" MASTER_ADDR=127.0.0.1 MASTER_PORT="$port" setsid "$@" &
   else
-    RANK="$r" LOCAL_RANK="$r" WORLD_SIZE="$n" MASTER_ADDR=127.0.0.1 MASTER_PORT="$port" "$@" > "$logs/rank$r.log" 2>&1 &
+    RANK="$r" LOCAL_RANK="$r" WORLD_SIZE="$n" MASTER_ADDR=127.0.0.1 MASTER_PORT="$port" setsid "$@" > "$logs/rank$r.log" 2>&1 &
   fi
   pids+=($!)
 done
 code=0
 for p in "${pids[@]}"; do
-  c=0
-  wait "$p" || c=$?
+  # wait returns early when a trapped signal arrives: wait again until the rank has exited.
+  while :; do
+    c=0
+    wait "$p" || c=$?
+    kill -0 "$p" 2>/dev/null || break
+  done
   if [ "$code" -eq 0 ] && [ "$c" -ne 0 ]; then code=$c; fi
 done
 exit "$code"

@@ -3,6 +3,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <fstream>
 #include <functional>
 #include <cstdlib>
 #include <map>
@@ -35,11 +36,6 @@ std::chrono::milliseconds Millis(double seconds) {
   return std::chrono::milliseconds(static_cast<int64_t>(seconds * 1000.0));
 }
 
-// c10::Error's what() carries a C++ backtrace; the short message is enough for a user.
-std::string Message(const std::exception& e) {
-  if (const auto* c = dynamic_cast<const c10::Error*>(&e)) return c->what_without_backtrace();
-  return e.what();
-}
 
 std::vector<uint8_t> Bytes(const std::string& s) { return {s.begin(), s.end()}; }
 std::string String(const std::vector<uint8_t>& b) { return {b.begin(), b.end()}; }
@@ -55,6 +51,11 @@ std::string FormatSeconds(double s) {
 }
 
 }  // namespace
+
+std::string ErrorMessage(const std::exception& e) {
+  if (const auto* c = dynamic_cast<const c10::Error*>(&e)) return c->what_without_backtrace();
+  return e.what();
+}
 
 std::string ResolveBackend(const DistOptions& o, const torch::Device& device) {
   if (o.backend.empty()) return device.is_cuda() && HaveNccl() ? "nccl" : "gloo";
@@ -107,7 +108,8 @@ struct ProcessGroup::Impl {
         try {
           beat_store->add(key, 1);
         } catch (const std::exception&) {
-          return;  // the store is gone (rank 0 ended): the main thread's next call reports it
+          // A stall or the store gone (rank 0 ended): the main thread's next call reports the
+          // latter; keep beating for the former.
         }
         beat_cv.wait_for(lock, Millis(kHeartbeatPeriodS), [this] { return stop_beat; });
       }
@@ -123,6 +125,7 @@ struct ProcessGroup::Impl {
       so.timeout = Millis(std::min(options.timeout_s, 5.0));
       auto s = c10::make_intrusive<c10d::PrefixStore>(kPrefix, c10::make_intrusive<c10d::TCPStore>(options.master_addr, so));
       std::ostringstream why;
+      s->set("diagnosed/" + std::to_string(options.rank), std::vector<uint8_t>{1});
       for (int r = 0; r < options.world_size; ++r) {
         const std::string k = "error/" + std::to_string(r);
         if (r != options.rank && s->check({k})) why << "rank " << r << " ended with an error: " << String(s->get(k)) << "; ";
@@ -149,7 +152,7 @@ struct ProcessGroup::Impl {
         why << (ranks.size() == 1 ? one : many);
       };
       if (!stopped.empty()) list(stopped, " has stopped", " have stopped");
-      if (!stopped.empty()) why << " (no heartbeat: died, killed or hung)";
+      if (!stopped.empty()) why << " (no heartbeat: died, was killed or stopped)";
       if (!absent.empty()) {
         if (!stopped.empty()) why << "; ";
         list(absent, " never joined", " never joined");
@@ -164,7 +167,7 @@ struct ProcessGroup::Impl {
 
   [[noreturn]] void Fail(const std::string& what, const std::exception& e) {
     const std::string diagnosis = Diagnose();
-    throw GroupError(Who() + ": " + what + " failed (" + Message(e) + "): " + diagnosis);
+    throw GroupError(Who() + ": " + what + " failed (" + ErrorMessage(e) + "): " + diagnosis);
   }
 
   // f(), with a failure turned into Fail(what).
@@ -215,21 +218,27 @@ std::unique_ptr<ProcessGroup> ProcessGroup::Create(const DistOptions& options, c
                                       << options.world_size << ")";
   auto impl = std::make_unique<Impl>();
   impl->options = options;
-  impl->device = device;
+  // CUDA: this rank's device on its node.
+  impl->device = device.is_cuda() && !device.has_index() ? torch::Device(torch::kCUDA, static_cast<int8_t>(options.local_rank))
+                                                         : device;
   impl->backend = ResolveBackend(options, device);
+  // NCCL enforces the timeout on a dead peer only with asynchronous error handling.
+  if (impl->backend == "nccl") ::setenv("NCCL_ASYNC_ERROR_HANDLING", "1", /*overwrite=*/0);
   const std::string where = options.master_addr + ":" + std::to_string(options.master_port);
   try {
     c10d::TCPStoreOptions so;
     so.port = static_cast<uint16_t>(options.master_port);
     so.isServer = options.rank == 0;
     so.numWorkers = static_cast<size_t>(options.world_size);
-    so.waitWorkers = true;
+    // The ranks meet when the process group connects (bounded by the timeout); the server's own
+    // wait for workers would add a second full timeout before that.
+    so.waitWorkers = false;
     so.timeout = Millis(options.timeout_s);
     impl->tcp = c10::make_intrusive<c10d::TCPStore>(options.master_addr, so);
     impl->store = c10::make_intrusive<c10d::PrefixStore>(kPrefix, impl->tcp);
   } catch (const std::exception& e) {
     throw GroupError(impl->Who() + ": rendezvous at " + where + " failed within " + FormatSeconds(options.timeout_s) +
-                     " (" + Message(e) + "): are all " + std::to_string(options.world_size) +
+                     " (" + ErrorMessage(e) + "): are all " + std::to_string(options.world_size) +
                      " ranks started with the same MASTER_ADDR / MASTER_PORT, and is the port free on rank 0?");
   }
   impl->StartHeartbeat();
@@ -267,7 +276,7 @@ std::unique_ptr<ProcessGroup> ProcessGroup::Create(const DistOptions& options, c
     // The ranks connect to each other here, through the store: a missing rank shows up now.
     const std::string diagnosis = impl->Diagnose();
     throw GroupError(impl->Who() + ": rendezvous at " + where + " failed within " + FormatSeconds(options.timeout_s) +
-                     " (" + Message(e) + " while connecting the " + impl->backend + " process group): " + diagnosis);
+                     " (" + ErrorMessage(e) + " while connecting the " + impl->backend + " process group): " + diagnosis);
   }
   spdlog::info("{}: {} process group via {}", impl->Who(), impl->backend, where);
   return std::unique_ptr<ProcessGroup>(new ProcessGroup(std::move(impl)));
@@ -347,6 +356,54 @@ std::vector<uint8_t> ProcessGroup::BroadcastBytes(const std::vector<uint8_t>& by
   return {host.data_ptr<uint8_t>(), host.data_ptr<uint8_t>() + n};
 }
 
+void ProcessGroup::BroadcastFile(const std::filesystem::path& path, const std::filesystem::path& copy, int root,
+                                 int64_t chunk_bytes) {
+  const auto int64 = torch::TensorOptions().dtype(torch::kInt64).device(impl_->device);
+  std::ifstream in;
+  torch::Tensor size = torch::zeros({1}, int64);
+  if (rank() == root) {
+    in.open(path, std::ios::binary);
+    SCAL3R_THROW_CHECK(in.good()) << path.string() << ": cannot read";
+    size.fill_(static_cast<int64_t>(std::filesystem::file_size(path)));
+  }
+  Broadcast({size}, root);
+  const int64_t n = size.cpu().item<int64_t>();
+  std::ofstream out;
+  const std::filesystem::path partial = copy.string() + ".partial";
+  if (rank() != root) {
+    out.open(partial, std::ios::binary | std::ios::trunc);
+    SCAL3R_THROW_CHECK(out.good()) << partial.string() << ": cannot write";
+  }
+  torch::Tensor host = torch::empty({std::min(n, chunk_bytes)}, torch::kUInt8);
+  for (int64_t offset = 0; offset < n; offset += chunk_bytes) {
+    const int64_t len = std::min(chunk_bytes, n - offset);
+    torch::Tensor chunk = host.narrow(0, 0, len);
+    if (rank() == root) {
+      in.read(reinterpret_cast<char*>(chunk.data_ptr<uint8_t>()), len);
+      SCAL3R_THROW_CHECK(in.gcount() == len) << path.string() << ": short read";
+    }
+    torch::Tensor data = chunk.to(impl_->device);
+    Broadcast({data}, root);
+    if (rank() != root) {
+      const torch::Tensor back = data.cpu();
+      out.write(reinterpret_cast<const char*>(back.data_ptr<uint8_t>()), len);
+    }
+  }
+  if (rank() != root) {
+    out.close();
+    SCAL3R_THROW_CHECK(out.good()) << partial.string() << ": write failed";
+    std::filesystem::rename(partial, copy);
+  }
+}
+
+void ProcessGroup::CheckPeers() {
+  for (int r = 0; r < world_size(); ++r) {
+    if (r == rank()) continue;
+    const std::string key = "error/" + std::to_string(r);
+    if (Has(key)) throw GroupError(impl_->Who() + ": rank " + std::to_string(r) + " ended with an error: " + Get(key));
+  }
+}
+
 int64_t ProcessGroup::Add(const std::string& key, int64_t delta) {
   return impl_->Guarded("store add '" + key + "'", [&] { return impl_->store->add(key, delta); });
 }
@@ -372,12 +429,9 @@ void ProcessGroup::WaitForAll(const std::string& name) {
   while (Add(key, 0) < n) {
     std::this_thread::sleep_for(Millis(kHeartbeatPeriodS));
     const auto now = Clock::now();
+    CheckPeers();
     for (int r = 0; r < n; ++r) {
       if (r == rank()) continue;
-      if (Has("error/" + std::to_string(r))) {
-        throw GroupError(impl_->Who() + ": waiting at '" + name + "': rank " + std::to_string(r) +
-                         " ended with an error: " + Get("error/" + std::to_string(r)));
-      }
       const int64_t b = Add("heartbeat/" + std::to_string(r), 0);
       if (b != beats[static_cast<size_t>(r)]) {
         beats[static_cast<size_t>(r)] = b;
@@ -385,7 +439,7 @@ void ProcessGroup::WaitForAll(const std::string& name) {
       } else if (std::chrono::duration<double>(now - moved[static_cast<size_t>(r)]).count() > kStalledS) {
         throw GroupError(impl_->Who() + ": waiting at '" + name + "': rank " + std::to_string(r) +
                          " has stopped (no heartbeat for " + std::to_string(static_cast<int>(kStalledS)) +
-                         " s: died, killed or hung)");
+                         " s: died, was killed or stopped)");
       }
     }
   }
@@ -399,9 +453,29 @@ void ProcessGroup::ReportError(const std::string& what) {
   }
   if (rank() == 0 && world_size() > 1) {
     // Rank 0 hosts the store: close the collectives' connections, so that the others fail now,
-    // and keep the store up while they read why.
+    // and keep the store up until each has read why (or stopped), at most a minute.
     impl_->group.reset();
-    std::this_thread::sleep_for(std::chrono::seconds(3));
+    const auto start = Clock::now();
+    std::vector<int64_t> beats(static_cast<size_t>(world_size()), -1);
+    std::vector<Clock::time_point> moved(static_cast<size_t>(world_size()), start);
+    while (std::chrono::duration<double>(Clock::now() - start).count() < std::min(60.0, impl_->options.timeout_s)) {
+      bool waiting = false;  // for a rank that has not read the error and still beats
+      try {
+        for (int r = 1; r < world_size(); ++r) {
+          if (impl_->store->check({"diagnosed/" + std::to_string(r)})) continue;
+          const int64_t b = impl_->store->add("heartbeat/" + std::to_string(r), 0);
+          if (b != beats[static_cast<size_t>(r)]) {
+            beats[static_cast<size_t>(r)] = b;
+            moved[static_cast<size_t>(r)] = Clock::now();
+          }
+          if (std::chrono::duration<double>(Clock::now() - moved[static_cast<size_t>(r)]).count() < kStalledS) waiting = true;
+        }
+      } catch (const std::exception&) {
+        return;
+      }
+      if (!waiting) return;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
   }
 }
 

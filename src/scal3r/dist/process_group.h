@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -32,6 +33,9 @@ namespace dist {
 // The backend for `device`: options.backend, or the default. Throws scal3r::Error for an unknown
 // name or NCCL in a build without it (Debian's libtorch is CPU-only).
 std::string ResolveBackend(const DistOptions& options, const torch::Device& device);
+
+// An exception's message without c10::Error's C++ backtrace.
+std::string ErrorMessage(const std::exception& e);
 
 class ProcessGroup {
  public:
@@ -59,6 +63,14 @@ class ProcessGroup {
   void Barrier();
   // Rank root's bytes on every rank.
   std::vector<uint8_t> BroadcastBytes(const std::vector<uint8_t>& bytes, int root = 0);
+  // Rank root's file `path` written to `copy` on the other ranks (atomically, streamed in chunks of
+  // `chunk_bytes`: checkpoints of several GB need no more memory than a chunk). Throws
+  // scal3r::Error on the root for an unreadable file (the others then fail with a GroupError).
+  void BroadcastFile(const std::filesystem::path& path, const std::filesystem::path& copy, int root = 0,
+                     int64_t chunk_bytes = 64 << 20);
+  // Throws GroupError when another rank has published an error (ReportError): a check between
+  // long pieces of work that use no collective.
+  void CheckPeers();
 
   // The store (TCPStore on rank 0), keys under a prefix of this group. Add is atomic: a counter
   // shared by the ranks (a work queue).
@@ -99,7 +111,7 @@ auto RunInGroup(const DistOptions& options, const torch::Device& device, Body&& 
     group->Finish();
     return result;
   } catch (const std::exception& e) {
-    group->ReportError(e.what());
+    group->ReportError(ErrorMessage(e));
     throw;
   }
 }

@@ -11,6 +11,9 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <set>
 
 #include <gtest/gtest.h>
@@ -110,6 +113,17 @@ TEST(ProcessGroupTest, CollectivesAndTheStoreQueueOnThreeRanks) {
     // Bytes from rank 2.
     const std::vector<uint8_t> mine = {static_cast<uint8_t>(o.rank), 7, 8};
     RANK_CHECK((g->BroadcastBytes(mine, 2) == std::vector<uint8_t>{2, 7, 8}));
+    // A file from rank 0, streamed in chunks of 7 bytes.
+    const std::string dir = "/tmp/scal3r_pg_test_" + std::to_string(o.master_port);
+    std::filesystem::create_directories(dir);
+    if (o.rank == 0) std::ofstream(dir + "/src.bin") << "0123456789abcdefghijklmnopqrstuvwxyz";
+    const std::string copy = dir + "/copy" + std::to_string(o.rank) + ".bin";
+    g->BroadcastFile(dir + "/src.bin", copy, 0, /*chunk_bytes=*/7);
+    if (o.rank != 0) {
+      std::ifstream in(copy);
+      std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      RANK_CHECK(content == "0123456789abcdefghijklmnopqrstuvwxyz");
+    }
     // A work queue on the store's counter: 20 items, each taken once.
     std::string taken;
     for (int64_t k; (k = g->Add("queue", 1) - 1) < 20;) taken += std::to_string(k) + ",";
@@ -125,6 +139,7 @@ TEST(ProcessGroupTest, CollectivesAndTheStoreQueueOnThreeRanks) {
       for (int k = 0; k < 20; ++k) RANK_CHECK(all.count(k) == 1u);
     }
     g->Barrier();
+    if (o.rank == 0) std::filesystem::remove_all(dir);
     g->Finish();
     return 0;
   });
@@ -171,6 +186,29 @@ TEST(ProcessGroupTest, ARankThatFailedIsQuotedByTheOthers) {
       const std::string m = e.what();
       RANK_CHECK(m.find("rank 1 ended with an error: data/P003/pose_left.txt: 9 poses for 10 images") != std::string::npos);
       return 0;
+    }
+    return 1;
+  });
+  EXPECT_EQ(ranks.Wait(60.0), (std::vector<int>{0, 2}));
+}
+
+// Between long pieces of work without collectives (a benchmark's sequences), CheckPeers sees
+// another rank's published error.
+TEST(ProcessGroupTest, CheckPeersSeesAnotherRanksError) {
+  Ranks ranks = Spawn(2, FreeLoopbackPort(), 600.0, [](const DistOptions& o) {
+    auto g = ProcessGroup::Create(o, torch::kCPU);
+    if (o.rank == 1) {
+      g->ReportError("sequences/05: no frames");
+      return 2;
+    }
+    for (int i = 0; i < 200; ++i) {
+      try {
+        g->CheckPeers();
+      } catch (const GroupError& e) {
+        RANK_CHECK(std::string(e.what()) == "rank 0 of 2: rank 1 ended with an error: sequences/05: no frames");
+        return 0;
+      }
+      usleep(50000);
     }
     return 1;
   });

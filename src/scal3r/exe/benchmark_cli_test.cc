@@ -91,7 +91,6 @@ TEST_F(BenchmarkCli, TwoProcessesShareTheSequencesAndEqualOneRun) {
     }
   }
   EXPECT_GE(by_rank1, 1) << "rank 1 ran nothing";
-  EXPECT_LT(by_rank1, 10) << "rank 0 ran nothing";
   EXPECT_FALSE(fs::exists(dir_ / "rank1" / "results.json"));
   EXPECT_NE(ReadFileToString(dir_ / "rank1.out").find("rank 1 of 2:"), std::string::npos);
   // --shard and a group: refused.

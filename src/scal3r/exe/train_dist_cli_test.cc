@@ -124,6 +124,11 @@ TEST_F(TrainDistCliTest, TwoProcessesTrainWhatOneTrainsWithTheirGlobalBatch) {
   for (size_t i = 0; i < 3; ++i) {
     EXPECT_NEAR(two[i]["loss"].get<double>(), one[i]["loss"].get<double>(), 1e-4 * one[i]["loss"].get<double>()) << i;
     EXPECT_TRUE(two[i].contains("allreduce_s"));
+    // Clipping (at 1.0) was active: the norm it clipped is the averaged gradient's, the same as
+    // the batch-4 gradient's.
+    EXPECT_GT(one[i]["grad_norm"].get<double>(), 1.0) << i;
+    EXPECT_NEAR(two[i]["grad_norm"].get<double>(), one[i]["grad_norm"].get<double>(),
+                1e-4 * one[i]["grad_norm"].get<double>()) << i;
     EXPECT_EQ(two[i]["step"], one[i]["step"]);
   }
   const auto report = nlohmann::json::parse(ReadFileToString(dir_ / "two2" / "train.json"));

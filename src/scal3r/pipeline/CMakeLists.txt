@@ -24,3 +24,9 @@ scal3r_add_test(MODULE pipeline NAME benchmark_test SRCS benchmark_test.cc DEPS 
 if(TARGET scal3r_pipeline_benchmark_test)
   target_precompile_headers(scal3r_pipeline_benchmark_test REUSE_FROM scal3r_nn)
 endif()
+# A NaN / Inf in a backbone output drops the view: the pipeline and a whole run (the committed model).
+scal3r_add_test(MODULE pipeline NAME non_finite_test SRCS non_finite_test.cc DEPS scal3r::pipeline)
+if(TARGET scal3r_pipeline_non_finite_test)
+  target_precompile_headers(scal3r_pipeline_non_finite_test REUSE_FROM scal3r_nn)
+  target_compile_definitions(scal3r_pipeline_non_finite_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -375,7 +375,8 @@ BenchmarkSummary RunBenchmarkIn(const BenchmarkOptions& options, dist::ProcessGr
     r.backbone = ResolveBackbone(r);
     ApplyReconstructionPreset(PresetOf(o.dataset), r.backbone, &r);
     r.size = o.size;
-    r.device = o.device;
+    // A group on CUDA: each rank on its node's device LOCAL_RANK.
+    r.device = group != nullptr && o.device == "cuda" ? "cuda:" + std::to_string(o.dist.local_rank) : o.device;
     r.precision = o.precision;
     r.pipeline.pgo.background = false;  // reproducible: global solves inside the update
     r.pipeline.enable_pgo = variant != BenchmarkVariant::kChain;
@@ -453,9 +454,29 @@ BenchmarkSummary RunBenchmarkIn(const BenchmarkOptions& options, dist::ProcessGr
                  metrics["rpe_trans"].get<double>(), metrics["rpe_rot_deg"].get<double>(), metrics["fps"].get<double>());
     return metrics;
   };
+  // Rank 0: the metrics.json of every item some rank finished (from the store: another node's
+  // folder is not this one); returns how many.
+  const auto gather_metrics = [&]() -> size_t {
+    size_t found = 0;
+    for (size_t item = 0; item < todo.size(); ++item) {
+      const std::string key = "benchmark/metrics/" + std::to_string(item);
+      if (!group->Has(key)) continue;
+      ++found;
+      const BenchmarkSequence& s = mine[todo[item][0].get<size_t>()];
+      const fs::path dir = SequenceDir(o.out, s.name, o.variants[todo[item][1].get<size_t>()]);
+      const std::string content = group->Get(key);
+      if (!fs::exists(dir / "metrics.json") || ReadFileToString(dir / "metrics.json") != content) {
+        fs::create_directories(dir);
+        WriteFileAtomically(dir / "metrics.json", content);
+      }
+    }
+    return found;
+  };
   try {
     for (size_t k = 0;; ++k) {
-      // The next item: in order alone, from the shared counter in a group.
+      // The next item: in order alone, from the shared counter in a group (after checking that no
+      // other rank has failed: a sequence can take hours and uses no collective).
+      if (group != nullptr) group->CheckPeers();
       const int64_t item = group == nullptr ? static_cast<int64_t>(k) : group->Add("benchmark/next", 1) - 1;
       if (item >= static_cast<int64_t>(todo.size())) break;
       const BenchmarkSequence& s = mine[todo[static_cast<size_t>(item)][0].get<size_t>()];
@@ -479,25 +500,21 @@ BenchmarkSummary RunBenchmarkIn(const BenchmarkOptions& options, dist::ProcessGr
     }
     if (group != nullptr) {
       // Every rank's last item finished (however long it takes), then rank 0 writes each item's
-      // metrics.json into its folder and the results.
+      // metrics.json into its folder and the results; an item without metrics (a rank was
+      // interrupted) leaves the benchmark interrupted (--resume runs it).
       group->WaitForAll("benchmark/done");
-      if (lead) {
-        for (size_t item = 0; item < todo.size(); ++item) {
-          const std::string key = "benchmark/metrics/" + std::to_string(item);
-          if (!group->Has(key)) continue;  // interrupted
-          const BenchmarkSequence& s = mine[todo[item][0].get<size_t>()];
-          const fs::path dir = SequenceDir(o.out, s.name, o.variants[todo[item][1].get<size_t>()]);
-          const std::string content = group->Get(key);
-          if (!fs::exists(dir / "metrics.json") || ReadFileToString(dir / "metrics.json") != content) {
-            fs::create_directories(dir);
-            WriteFileAtomically(dir / "metrics.json", content);
-          }
-        }
-      }
+      if (lead && gather_metrics() < todo.size()) summary.interrupted = true;
     }
   } catch (...) {
-    // The finished sequences' table stays current whatever failed.
+    // The finished sequences' table stays current whatever failed (with what the group finished).
     if (lead) {
+      if (group != nullptr) {
+        try {
+          gather_metrics();
+        } catch (const std::exception& e) {
+          spdlog::error("{}: could not gather the other ranks' metrics: {}", o.out.string(), e.what());
+        }
+      }
       try {
         WriteBenchmarkResults(o.out);
       } catch (const std::exception& e) {

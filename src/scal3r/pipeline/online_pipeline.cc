@@ -29,6 +29,17 @@ OnlinePipeline::OnlinePipeline(nn::Cut3rModel model, const OnlinePipelineOptions
                                int64_t expected_views, nn::LoopDescriptorModel loop_model)
     : OnlinePipeline(std::make_shared<nn::Cut3rBackbone>(model), options, expected_views, std::move(loop_model)) {}
 
+std::string FirstNonFiniteOutput(const nn::BackboneFrame& f) {
+  const std::pair<const char*, const torch::Tensor*> outputs[] = {
+      {"relative_poses", &f.relative_poses}, {"camera_token", &f.camera_token},       {"points_cam", &f.points_cam},
+      {"conf_cam", &f.conf_cam},             {"keyframe_points", &f.keyframe_points}, {"keyframe_conf", &f.keyframe_conf},
+      {"world_from_cam", &f.world_from_cam}};
+  for (const auto& [name, t] : outputs) {
+    if (t->defined() && t->numel() > 0 && !torch::isfinite(*t).all().item<bool>()) return name;
+  }
+  return "";
+}
+
 OnlinePipeline::OnlinePipeline(std::shared_ptr<nn::Backbone> backbone, const OnlinePipelineOptions& options,
                                int64_t expected_views, nn::LoopDescriptorModel loop_model)
     : options_(options),
@@ -70,6 +81,11 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   Timer timer;
   r.frame = backbone_->Step(image, refs, reset);
   r.forward_s = timer.ElapsedSeconds();
+  r.non_finite = FirstNonFiniteOutput(r.frame);
+  if (!r.non_finite.empty()) {
+    DropView(t, reset, &r);
+    return r;
+  }
   // 5. The view joins the buffer.
   buffer_.Append(t);
   tokens_[t] = r.frame.camera_token;
@@ -190,6 +206,33 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     buffer_.Reset();
   }
   return r;
+}
+
+void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
+  spdlog::warn("view {}: the backbone's {} holds NaN or Inf: the view is dropped (its pose is the previous view's)", t,
+               r->non_finite);
+  r->chain_world_from_cam = t > 0 ? chain_.at(t - 1) : Rigid3d();
+  chain_[t] = r->chain_world_from_cam;
+  if (graph_) {
+    const Rigid3d initial = t > 0 ? pgo_history_.at(t - 1) : Rigid3d();
+    std::vector<PoseGraphFactor> factors;
+    if (t == 0) {
+      factors.push_back(AnchorPrior(0, initial));
+    } else {
+      factors.push_back(IdentityFactor(t - 1, t, options_.noise));
+    }
+    graph_->Update(t, initial, factors);
+    pgo_history_[t] = graph_->Estimate(t);
+  } else {
+    pgo_history_[t] = r->chain_world_from_cam;
+  }
+  r->world_from_cam = pgo_history_.at(t);
+  online_.push_back(r->world_from_cam);
+  backbone_->Discard();
+  if (reset) {
+    backbone_->Reset();
+    buffer_.Reset();
+  }
 }
 
 std::vector<Rigid3d> OnlinePipeline::Finalize() {

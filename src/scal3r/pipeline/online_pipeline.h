@@ -64,7 +64,16 @@ struct ViewResult {
   std::vector<LoopCandidate> loops;
   bool state_committed = false;
   double forward_s = 0.0, keyframe_s = 0.0, pgo_s = 0.0, loop_s = 0.0;
+  // The first backbone output of this view holding a NaN or Inf ("relative_poses", "camera_token",
+  // "points_cam", "conf_cam", "keyframe_points", "keyframe_conf", "world_from_cam"; not the
+  // predicted intrinsics, which only cameras.json reads), empty when all are finite. Such a view is dropped: its measurements never reach the pose graph
+  // (its node is tied to the previous view by the identity factor, so its pose is the previous
+  // one's), it is no reference, keyframe or loop query, and it writes no state.
+  std::string non_finite;
 };
+
+// The first output of `frame` holding a NaN or Inf (ViewResult::non_finite's names), or "".
+std::string FirstNonFiniteOutput(const nn::BackboneFrame& frame);
 
 class OnlinePipeline {
  public:
@@ -90,6 +99,9 @@ class OnlinePipeline {
   int64_t num_views() const { return next_view_; }
 
  private:
+  // The rest of ProcessView for a view with a non-finite output (ViewResult::non_finite).
+  void DropView(frame_t t, bool reset, ViewResult* r);
+
   OnlinePipelineOptions options_;
   std::shared_ptr<nn::Backbone> backbone_;
   nn::LoopDescriptorModel loop_model_;

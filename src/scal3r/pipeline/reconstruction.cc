@@ -330,7 +330,10 @@ class RunOutputWriter {
       partial_keyframes_ << r.view << "\n" << std::flush;
       added = &clouds_.back();
     }
-    if (!overlap && o_.save_maps) {
+    if (!r.non_finite.empty()) {
+      dropped_.push_back({{"view", r.view}, {"frame", frame.index}, {"name", frame.name}, {"output", r.non_finite}});
+    }
+    if (!overlap && o_.save_maps && r.non_finite.empty()) {
       // Depth (z of the self point map) and confidence, full resolution.
       std::filesystem::create_directories(o_.out / "maps");
       const torch::Tensor depth = r.frame.points_cam[0].select(-1, 2).to(torch::kFloat32).cpu().contiguous();
@@ -410,7 +413,10 @@ class RunOutputWriter {
                          {"fps", static_cast<double>(summary->frames) / summary->seconds},
                          {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
                          {"interrupted", summary->interrupted},
+                         {"dropped_views", summary->dropped_views},
                          {"frame_hw", frame_hw}};
+    // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
+    report["dropped_views"] = dropped_;
     report["frames"] = timings_;
     WriteFileAtomically(o_.out / "run.json", report.dump(2) + "\n");
   }
@@ -434,7 +440,17 @@ class RunOutputWriter {
     if (save_frames_ && std::filesystem::path(c.name).extension().empty()) c.name += ".png";
     c.width = frame.image.width;
     c.height = frame.image.height;
-    if (r.frame.intrinsic.defined()) {
+    const bool finite_intrinsic = r.frame.intrinsic.defined() && torch::isfinite(r.frame.intrinsic).all().item<bool>();
+    if (!r.non_finite.empty() || (r.frame.intrinsic.defined() && !finite_intrinsic)) {
+      // A dropped view, or non-finite predicted intrinsics: the previous frame's intrinsics (or the
+      // 60-degree default for a first one).
+      if (!cameras_.frames.empty()) {
+        c.network = cameras_.frames.back().network;
+      } else {
+        const std::vector<float> none(static_cast<size_t>(width) * height * 3, 0.0f);
+        c.network = EstimateIntrinsicsFromPoints(none.data(), width, height);
+      }
+    } else if (r.frame.intrinsic.defined()) {
       const torch::Tensor K = r.frame.intrinsic[0].to(torch::kFloat64).cpu().contiguous();
       const double* k = K.data_ptr<double>();
       c.network = {k[0], k[4], k[2], k[5]};
@@ -462,6 +478,7 @@ class RunOutputWriter {
   std::vector<double> stamp_of_view_;
   std::vector<KeyframePoints> clouds_;
   nlohmann::ordered_json timings_ = nlohmann::ordered_json::array();
+  nlohmann::ordered_json dropped_ = nlohmann::ordered_json::array();
 };
 
 // `--serve`: the live view's events from the loop. Corrected poses go out after a loop closure
@@ -594,6 +611,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   const torch::Device device(o.device);
   LoadRunBackbone(o, device, &b);
   b.backbone->set_precision(nn::PrecisionFromString(o.precision));
+  if (o.wrap_backbone) b.backbone = o.wrap_backbone(b.backbone);
   bool relative_pose = o.relative_pose;
   if (!b.backbone->has_relative_pose() && relative_pose) {
     spdlog::warn("{}: a {} checkpoint without relative-pose queries; using its absolute poses",
@@ -632,10 +650,16 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     // A reset view is followed by an overlap view (the same image, reset off).
     for (int copy = 0; copy < (reset ? 2 : 1); ++copy) {
       const ViewResult r = pipeline.ProcessView(in.image, reset && copy == 0, true);
-      absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
+      const bool dropped = !r.non_finite.empty();
+      if (dropped) {
+        ++summary.dropped_views;
+        absolute.push_back(absolute.empty() ? Rigid3d() : absolute.back());
+      } else {
+        absolute.push_back(r.frame.world_from_cam.defined() ? RigidFromTensor(r.frame.world_from_cam[0]) : Rigid3d());
+      }
       summary.loops += static_cast<int64_t>(r.loops.size());
       const KeyframePoints* points = writer.AddView(r, *frame, in, copy == 1);
-      if (o.on_frame_points && copy == 0) {
+      if (o.on_frame_points && copy == 0 && !dropped) {
         const torch::Tensor pts = r.frame.points_cam[0].to(torch::kFloat32).cpu().contiguous();
         const torch::Tensor conf = r.frame.conf_cam[0].to(torch::kFloat32).cpu().contiguous();
         FramePointMap map;

@@ -81,8 +81,12 @@ struct ReconstructionOptions {
   // run it keeps serving for serve_linger_s seconds (< 0: until the process is stopped).
   int serve_port = -1;
   double serve_linger_s = 0.0;
-  // Called after the backbone for every input frame (not for overlap views), before the next one.
+  // Called after the backbone for every input frame (not for overlap views, nor for a frame whose
+  // outputs were not finite: ViewResult::non_finite), before the next one.
   std::function<void(const FramePointMap&)> on_frame_points;
+  // Instrumentation: replaces the loaded backbone by what this returns (e.g. a wrapper that
+  // measures Step, or one that injects a fault in a test).
+  std::function<std::shared_ptr<nn::Backbone>(std::shared_ptr<nn::Backbone>)> wrap_backbone;
 
   bool Check() const;
 };
@@ -97,6 +101,8 @@ struct ReconstructionSummary {
   // The run stopped early on SIGINT / SIGTERM (util/interrupt.h): the outputs cover the frames
   // done.
   bool interrupted = false;
+  // Views dropped because a backbone output held NaN or Inf (run.json "dropped_views" lists them).
+  int64_t dropped_views = 0;
 };
 
 // The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").

@@ -137,22 +137,15 @@ std::string WithRelativePose(const std::string& s) {
 namespace {
 
 // Rank 0's file on every rank: the path itself on rank 0 (and without a group), elsewhere a copy
-// received through the group into `dir`.
+// received through the group into `dir` (streamed: checkpoints of several GB).
 std::filesystem::path FileFromRankZero(dist::ProcessGroup* group, const std::filesystem::path& path,
                                        const std::filesystem::path& dir) {
   if (group == nullptr) return path;
-  std::vector<uint8_t> bytes;
-  if (group->rank() == 0) {
-    SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(path)) << path.string() << ": not found";
-    const std::string content = ReadFileToString(path);
-    bytes.assign(content.begin(), content.end());
-  }
-  bytes = group->BroadcastBytes(bytes, 0);
-  if (group->rank() == 0) return path;
-  std::filesystem::create_directories(dir);
-  const std::filesystem::path copy = dir / path.filename();
-  WriteFileAtomically(copy, std::string(bytes.begin(), bytes.end()));
-  return copy;
+  if (group->rank() == 0) SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(path)) << path.string() << ": not found";
+  std::filesystem::path copy = dir / path.filename();
+  if (group->rank() != 0) std::filesystem::create_directories(dir);
+  group->BroadcastFile(path, copy);
+  return group->rank() == 0 ? path : copy;
 }
 
 // A folder removed when the run ends.
@@ -276,10 +269,21 @@ TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup
     std::vector<torch::Tensor> tensors;
     for (const auto& [name, p] : trainer.trainable()) tensors.push_back(p);
     group->Broadcast(tensors, 0, o.bucket_bytes);
-    trainer.set_gradient_hook([group, &o](const NamedTensors& trainable) {
+    trainer.set_gradient_hook([group, &o, device](const NamedTensors& trainable) {
+      // Which tensors the backward reached on any rank: those are averaged (a rank that did not
+      // reach one contributes zeros); the others keep no gradient, as in one process.
+      torch::Tensor reached = torch::zeros({static_cast<int64_t>(trainable.size())},
+                                           torch::TensorOptions().dtype(torch::kFloat32).device(device));
+      for (size_t i = 0; i < trainable.size(); ++i) {
+        if (trainable[i].second.grad().defined()) reached[static_cast<int64_t>(i)] = 1.0f;
+      }
+      group->AllReduceSum(reached);
+      const torch::Tensor any = reached.cpu();
       std::vector<torch::Tensor> grads;
-      for (const auto& [name, p] : trainable) {
-        if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);  // reached on another rank
+      for (size_t i = 0; i < trainable.size(); ++i) {
+        torch::Tensor p = trainable[i].second;
+        if (any[static_cast<int64_t>(i)].item<float>() == 0.0f) continue;
+        if (!p.grad().defined()) p.mutable_grad() = torch::zeros_like(p);
         grads.push_back(p.grad());
       }
       return group->AllReduceMean(grads, o.bucket_bytes);
