@@ -27,9 +27,9 @@ n="$1"; shift
 mkdir -p "$logs"
 pids=()
 # Each rank in its own session: a Ctrl-C reaches only this script, which passes it on once to every
-# rank (the first one stops them cleanly with their outputs written, a second one aborts them).
-trap 'kill -INT "${pids[@]}" 2>/dev/null || true' INT
-trap 'kill -TERM "${pids[@]}" 2>/dev/null || true' TERM
+# rank as SIGTERM (background processes of a script ignore SIGINT; scal3r run / benchmark treat
+# SIGTERM as SIGINT: the first stops them cleanly with their outputs written, a second aborts).
+trap 'kill -TERM "${pids[@]}" 2>/dev/null || true' INT TERM
 for ((r = 0; r < n; r++)); do
   if [ "$r" -eq 0 ]; then
     RANK=0 LOCAL_RANK=0 WORLD_SIZE="$n" MASTER_ADDR=127.0.0.1 MASTER_PORT="$port" setsid "$@" &
