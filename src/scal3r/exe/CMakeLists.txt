@@ -52,3 +52,8 @@ scal3r_add_cli_test(train_dist_cli_test scal3r::io opencv_core opencv_imgcodecs 
 if(SCAL3R_BUILD_TESTS)
   target_compile_definitions(scal3r_exe_train_dist_cli_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# kill -9 of `run` at many moments: every output present is readable (the committed model).
+scal3r_add_cli_test(run_kill_test scal3r::io)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_run_kill_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
