@@ -27,8 +27,8 @@ n="$1"; shift
 mkdir -p "$logs"
 pids=()
 # Each rank in its own session: a Ctrl-C reaches only this script, which passes it on once to every
-# rank as SIGTERM (background processes of a script ignore SIGINT; scal3r run / benchmark treat
-# SIGTERM as SIGINT: the first stops them cleanly with their outputs written, a second aborts).
+# rank as SIGTERM (background processes of a script ignore SIGINT; scal3r run / benchmark / train
+# treat SIGTERM as SIGINT: the first stops them cleanly with their outputs saved, a second aborts).
 trap 'kill -TERM "${pids[@]}" 2>/dev/null || true' INT TERM
 for ((r = 0; r < n; r++)); do
   if [ "$r" -eq 0 ]; then

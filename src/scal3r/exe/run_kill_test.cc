@@ -1,5 +1,6 @@
-// kill -9 of `scal3r run` at many moments (seeded pseudo-random delays over the whole run: model
-// loading, the view loop, the final writes): every output file present afterwards is readable —
+// kill -9 of `scal3r run` at many moments (seeded: half at random delays over the whole run, model
+// loading to the final writes; half inside the view loop at a random trajectory row): every output
+// file present afterwards is readable —
 // trajectory.tum parses with at most one row per frame, keyframes.txt holds view numbers,
 // run.json and cameras.json parse, points.ply's header matches its body, report.html is complete.
 // The committed demonstration model on a rendered sequence.
@@ -80,19 +81,39 @@ TEST(RunKill, KillNineAtAnyMomentLeavesReadableOutputs) {
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> when(0.05 * seconds, 1.05 * seconds);
   int killed_mid_run = 0, files_checked = 0;
+  std::uniform_int_distribution<int> row(1, kFrames - 1);
+  const auto rows = [](const fs::path& f) {
+    std::ifstream in(f);
+    int n = 0;
+    for (std::string line; std::getline(in, line);) ++n;
+    return n;
+  };
   for (int k = 0; k < 12; ++k) {
     const fs::path out = dir / ("kill" + std::to_string(k));
-    const double delay = when(rng);
     const pid_t pid = testing::SpawnScal3r(args(out), {}, dir, "kill" + std::to_string(k));
-    std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+    std::string what;
+    if (k % 2 == 0) {
+      // At a random moment of the whole run (loading, the loop, the final writes).
+      const double delay = when(rng);
+      std::this_thread::sleep_for(std::chrono::duration<double>(delay));
+      what = "killed after " + std::to_string(delay) + " s";
+    } else {
+      // Inside the loop, once the trajectory has a random number of rows (load does not shift it).
+      const int target = row(rng);
+      const auto t0 = std::chrono::steady_clock::now();
+      while (rows(out / "trajectory.tum") < target && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(120)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      }
+      what = "killed at row " + std::to_string(target);
+    }
     const bool running = ::kill(pid, SIGKILL) == 0;
     const int code = testing::WaitForExit(pid, 60.0);
     if (running && code == -SIGKILL) ++killed_mid_run;
-    files_checked += CheckOutputs(out, "killed after " + std::to_string(delay) + " s");
+    files_checked += CheckOutputs(out, what);
   }
-  // Most kills land while the run is going (the last few may find it finished).
-  EXPECT_GE(killed_mid_run, 8);
-  EXPECT_GT(files_checked, 12);
+  // Every loop kill lands mid-run with at least trajectory.tum and keyframes.txt present.
+  EXPECT_GE(killed_mid_run, 6);
+  EXPECT_GE(files_checked, 12);
   fs::remove_all(dir);
 }
 

@@ -14,6 +14,7 @@
 #include "scal3r/exe/command.h"
 #include "scal3r/train/backbone_training.h"
 #include "scal3r/train/training_run.h"
+#include "scal3r/util/interrupt.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
 
@@ -102,6 +103,7 @@ int RunTrain(int argc, char** argv) {
   o.data.sampler.allow_repeat = !no_repeat;
   torch::set_num_threads(threads);
   return RunGuarded([&] {
+    InstallInterruptHandler();  // Ctrl-C / SIGTERM: finish the step, save, exit 0 (--resume continues)
     o.stage = train::ParseTrainStage(stage);
     if (!resolutions.empty()) {
       o.data.resolutions.clear();
@@ -152,6 +154,8 @@ int RunTrain(int argc, char** argv) {
       std::printf("scal3r train: a group of %d processes, global batch %d, all-reduce %.1f ms per step\n", s.world_size,
                   o.loader.batch_size * s.world_size, 1e3 * s.reduce_s_per_step);
     }
+    if (s.interrupted) std::printf("scal3r train: interrupted; saved at step %lld, --resume continues\n",
+                                   static_cast<long long>(s.steps));
     std::printf("scal3r train: %lld steps (%lld this run), eval loss %.5f -> %.5f, %.2f samples/s, %.1f s\n"
                 "  outputs in %s: checkpoint.safetensors (resume), model.safetensors (scal3r run --weights), "
                 "log.jsonl, train.json\n",

@@ -3,7 +3,12 @@
 // ../shared/fixtures/cut3r_tiny): the loss on a fixed batch goes down, an interrupted run resumed
 // from its checkpoint ends bit for bit where the uninterrupted one does, the result runs in
 // `scal3r run`, and bad data is a named error.
+#include <signal.h>
+
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <thread>
 #include <fstream>
 
 #include <Eigen/Geometry>
@@ -82,6 +87,38 @@ TEST_F(TrainCliTest, LowersTheLossResumesAndRuns) {
                          dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(std::filesystem::exists(dir_ / "run" / "trajectory.tum"));
+}
+
+// SIGTERM (or Ctrl-C) finishes the step, saves and exits 0; --resume continues from there.
+TEST_F(TrainCliTest, ASignalSavesAndResumeContinues) {
+  auto args = Args("stopped");
+  *(std::find(args.begin(), args.end(), "--epochs") + 1) = "1000";
+  const pid_t pid = testing::SpawnScal3r(args, {}, dir_, "stopped");
+  const auto log = dir_ / "stopped" / "log.jsonl";
+  const auto steps = [&] {
+    int n = 0;
+    std::ifstream in(log);
+    for (std::string line; std::getline(in, line);) n += line.find("\"eval\"") == std::string::npos ? 1 : 0;
+    return n;
+  };
+  const auto start = std::chrono::steady_clock::now();
+  while (steps() < 3 && std::chrono::steady_clock::now() - start < std::chrono::seconds(300)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_GE(steps(), 3);
+  kill(pid, SIGTERM);
+  EXPECT_EQ(testing::WaitForExit(pid, 120.0), 0) << ReadFileToString(dir_ / "stopped.err");
+  const nlohmann::json report = nlohmann::json::parse(ReadFileToString(dir_ / "stopped" / "train.json"));
+  EXPECT_TRUE(report["summary"]["interrupted"].get<bool>());
+  const int saved = report["summary"]["steps"].get<int>();
+  EXPECT_EQ(saved, steps());  // the checkpoint holds every logged step
+  EXPECT_NE(ReadFileToString(dir_ / "stopped.out").find("interrupted; saved at step"), std::string::npos);
+  auto resume = args;
+  resume.insert(resume.end(), {"--resume", "--max-steps", std::to_string(saved + 2)});
+  const testing::CliResult r = testing::RunScal3r(resume, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(ReadFileToString(dir_ / "stopped" / "train.json"))["summary"]["steps"].get<int>(),
+            saved + 2);
 }
 
 TEST_F(TrainCliTest, BadDataIsANamedError) {

@@ -279,8 +279,8 @@ class FramePreprocessor {
   bool stamps_from_names_ = true;
 };
 
-// The run folder: trajectory.tum and keyframes.txt grow per view (a crash leaves valid partial
-// results), keyframe point clouds and per-frame maps are collected or written, and Finish()
+// The run folder: trajectory.tum (from its first row) and keyframes.txt grow per view (a crash or
+// kill -9 leaves valid partial results), keyframe point clouds and per-frame maps are collected or written, and Finish()
 // replaces everything atomically by the final versions and writes run.json.
 class RunOutputWriter {
  public:
@@ -293,10 +293,11 @@ class RunOutputWriter {
     }
     save_frames_ = !o.exports.empty() && (!o.input_files.empty() || !std::filesystem::is_directory(o.input));
     if (save_frames_) std::filesystem::create_directories(o.out / "frames");
-    partial_trajectory_.open(o.out / "trajectory.tum", std::ios::trunc);
+    // trajectory.tum appears with its first row (a TUM file without poses does not parse); an
+    // earlier run's goes now, so that the folder never mixes two runs' trajectories.
+    std::filesystem::remove(o.out / "trajectory.tum");
     partial_keyframes_.open(o.out / "keyframes.txt", std::ios::trunc);
-    SCAL3R_THROW_CHECK(partial_trajectory_.good() && partial_keyframes_.good())
-        << o.out.string() << ": cannot write the outputs";
+    SCAL3R_THROW_CHECK(partial_keyframes_.good()) << o.out.string() << ": cannot write the outputs";
   }
 
   // Returns the view's points (camera frame) when it is a keyframe, else null.
@@ -347,6 +348,10 @@ class RunOutputWriter {
     }
     if (!overlap) {
       AddCamera(r, frame, in);
+      if (!partial_trajectory_.is_open()) {
+        partial_trajectory_.open(o_.out / "trajectory.tum", std::ios::trunc);
+        SCAL3R_THROW_CHECK(partial_trajectory_.good()) << (o_.out / "trajectory.tum").string() << ": cannot write";
+      }
       partial_trajectory_ << FormatTumLine(in.stamp, r.world_from_cam.ToMatrix()) << std::flush;
     }
     nlohmann::ordered_json loops = nlohmann::ordered_json::array();

@@ -13,6 +13,7 @@
 #include "scal3r/nn/state_dict.h"
 #include "scal3r/nn/torch_util.h"
 #include "scal3r/util/file_util.h"
+#include "scal3r/util/interrupt.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
 
@@ -372,8 +373,12 @@ TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup
       } else {
         report.stats = trainer.Step(batch.images, batch.targets, epoch_f);
       }
-      // The time budget is rank 0's clock; every rank stops at the same step.
-      bool out_of_time = lead && o.max_seconds > 0.0 && total.ElapsedSeconds() >= o.max_seconds;
+      // The time budget is rank 0's clock, and a SIGINT / SIGTERM (util/interrupt.h) on any rank
+      // stops the run after this step; every rank stops at the same step, with a checkpoint.
+      const bool interrupted = InterruptRequested();
+      if (interrupted && !summary.interrupted) spdlog::warn("interrupted: saving after step {}", trainer.step());
+      summary.interrupted = summary.interrupted || interrupted;
+      bool out_of_time = interrupted || (lead && o.max_seconds > 0.0 && total.ElapsedSeconds() >= o.max_seconds);
       if (group != nullptr) {
         // The loss terms as the mean over the ranks (for the log), and rank 0's decision to stop.
         StepStats& st = report.stats;
@@ -446,6 +451,7 @@ TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup
                                         {"final_eval", EvalJson(summary.final_eval, o.stage)},
                                         {"samples_per_s", summary.samples_per_s}, {"seconds", summary.seconds},
                                         {"world_size", world}, {"allreduce_s_per_step", summary.reduce_s_per_step},
+                                        {"interrupted", summary.interrupted},
                                         {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)}}}};
   WriteFileAtomically(o.out / "train.json", report.dump(2) + "\n");
   return summary;

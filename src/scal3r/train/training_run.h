@@ -74,6 +74,8 @@ struct TrainingRunSummary {
   double seconds = 0.0;
   double reduce_s_per_step = 0.0;  // the gradient all-reduce (0 in one process)
   int world_size = 1;
+  // SIGINT / SIGTERM stopped the run after a step (util/interrupt.h): saved, --resume continues.
+  bool interrupted = false;
 };
 
 // Adds "+relative_pose" to the output_mode of a CUT3R model string (unchanged when present).
