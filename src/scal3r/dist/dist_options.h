@@ -27,8 +27,6 @@ struct DistOptions {
 // number in range.
 void ReadDistEnvironment(DistOptions* options);
 
-// A TCP port free on 127.0.0.1 now (bound to port 0 and released): for a group on one machine.
-int FreeLoopbackPort();
 
 // Whether this build has c10d's NCCL process group (a CUDA libtorch built with it).
 bool HaveNccl();

@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 
 #include "scal3r/util/logging.h"
+#include "scal3r/util/net_util.h"
 
 namespace scal3r {
 namespace dist {

@@ -17,6 +17,7 @@
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/net_util.h"
 #include "scal3r/util/process_stats.h"
 #include "scal3r/util/string_util.h"
 
@@ -35,7 +36,7 @@ int BenchTrainGroups(const BenchTrainOptions& options) {
               options.world_size, options.device.c_str(), options.threads, options.views);
   std::map<int, nlohmann::json> by_world;
   for (const int world : {1, options.world_size}) {
-    const int port = dist::FreeLoopbackPort();
+    const int port = FreeLoopbackPort();
     std::vector<pid_t> pids;
     for (int rank = 0; rank < world; ++rank) {
       std::vector<std::string> args = {"scal3r", "bench", "train", "--dist-worker", "--configs", options.configs,

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "scal3r/util/file_util.h"
+#include "scal3r/util/net_util.h"
 
 namespace scal3r {
 namespace testing {
@@ -53,18 +54,7 @@ inline CliResult RunScal3r(const std::vector<std::string>& args, const std::file
   return result;
 }
 
-// A free TCP port on 127.0.0.1 (bound to port 0, read back, closed; for rendezvous in tests).
-inline int FreeLoopbackPort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  socklen_t len = sizeof(a);
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
+using ::scal3r::FreeLoopbackPort;  // util/net_util.h
 
 // Starts `scal3r args...` in the background with extra environment variables ("NAME=value");
 // stdout and stderr go to dir/<tag>.out and dir/<tag>.err. Returns the pid.

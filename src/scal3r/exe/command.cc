@@ -25,8 +25,14 @@ void ProgressLine::Update(int64_t done, int64_t total) {
   if (!tty_ && !last && updates_ % every_ != 0) return;
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const double rate = s > 0 ? static_cast<double>(done) / s : 0.0;
+  if (total <= 0) {  // a live input: no end known
+    std::fprintf(stderr, "%s[%s] %lld frames  %.2f frames/s%s", tty_ ? "\r" : "", what_.c_str(),
+                 static_cast<long long>(done), rate, tty_ ? "   " : "\n");
+    std::fflush(stderr);
+    return;
+  }
   char eta[32] = "?";
-  if (total > 0 && rate > 0) std::snprintf(eta, sizeof(eta), "%.0f s", static_cast<double>(total - done) / rate);
+  if (rate > 0) std::snprintf(eta, sizeof(eta), "%.0f s", static_cast<double>(total - done) / rate);
   std::fprintf(stderr, "%s[%s] %lld/%lld  %.2f frames/s  ETA %s%s", tty_ ? "\r" : "", what_.c_str(),
                static_cast<long long>(done), static_cast<long long>(total), rate, eta, tty_ && !last ? "   " : "\n");
   std::fflush(stderr);

@@ -43,7 +43,8 @@ std::filesystem::path FindModelFile(const std::string& file);
 // The same without throwing: nullopt and *why (the places searched) when it is not found.
 std::optional<std::filesystem::path> TryFindModelFile(const std::string& file, std::string* why = nullptr);
 
-// Progress of long work on stderr: "[what] done/total  rate frames/s  ETA s". On a terminal one line
+// Progress of long work on stderr: "[what] done/total  rate frames/s  ETA s" ("[what] done frames
+// rate frames/s" when the total is unknown, total <= 0: a live input). On a terminal one line
 // is rewritten in place; otherwise a line is printed every `every` updates and at the end.
 class ProgressLine {
  public:

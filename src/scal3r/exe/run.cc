@@ -16,7 +16,7 @@
 namespace scal3r {
 
 int RunRun(int argc, char** argv) {
-  CLI::App app("Online 3D reconstruction (Scal3R) of an image folder or a video.", "scal3r run");
+  CLI::App app("Online 3D reconstruction (Scal3R) of an image folder, a video, a camera or a stream.", "scal3r run");
   ReconstructionOptions o;
   int threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::string gate = "auto";
@@ -26,7 +26,18 @@ int RunRun(int argc, char** argv) {
                  "(explicit flags override them)")
       ->check(CLI::IsMember({"default", "tum", "scannet", "sintel", "vkitti", "kitti"}))
       ->capture_default_str();
-  app.add_option("--input", o.input, "Image folder (sorted by name), video file, or synth:indoor|outdoor?seed=S&frames=N&... (rendered on the fly)")->required();
+  app.add_option("--input", o.input, "Image folder (sorted by name), video file, a camera (cam:N or /dev/videoN), a "
+                 "stream URL (rtsp://..., http://... MJPEG; frames taken as they come), or "
+                 "synth:indoor|outdoor?seed=S&frames=N&... (rendered on the fly)")->required();
+  app.add_option("--drop-frames", o.frames.drop_frames, "Camera or stream slower to process than it delivers: drop "
+                 "the oldest queued frame (follow the camera with the least delay), the newest (arriving) one, "
+                 "or never (the capture waits; the camera's driver or the network then drops or buffers)")
+      ->check(CLI::IsMember({"oldest", "newest", "never"}))->capture_default_str();
+  app.add_option("--queue-size", o.frames.queue_size, "Camera or stream: frames waiting for the model at most")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--stream-timeout", o.frames.stream_timeout_s, "Camera or stream: seconds without a frame after "
+                 "which it has ended (also the time allowed to open it)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--weights", o.weights, "Scal3R-CUT3R / Scal3R-STream3R (or plain CUT3R / STream3R) checkpoint: "
                  ".pth, .pt or .safetensors (default: the embedded demonstration model, models/" +
                  std::string(kEmbeddedModelFile) + ": trained on synthetic worlds only, not for real video)");
@@ -166,6 +177,10 @@ int RunRun(int argc, char** argv) {
                 static_cast<long long>(s.frames), static_cast<long long>(s.views), static_cast<long long>(s.keyframes),
                 static_cast<long long>(s.loops), static_cast<long long>(s.points), s.seconds,
                 static_cast<double>(s.frames) / s.seconds, o.out.string().c_str());
+    if (s.input_dropped_frames > 0) {
+      std::printf("  %lld captured frames dropped (--drop-frames %s)\n", static_cast<long long>(s.input_dropped_frames),
+                  o.frames.drop_frames.c_str());
+    }
     if (s.interrupted) std::printf("  interrupted: the outputs cover the %lld frames done\n", static_cast<long long>(s.frames));
     return kExitSuccess;
   });

@@ -3,9 +3,10 @@
 #include <algorithm>
 #include <cctype>
 
-#include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "scal3r/io/live_source.h"
+#include "scal3r/io/opencv_image.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -39,7 +40,11 @@ class FolderSource : public FrameSource {
   std::optional<SourceFrame> Next() override {
     if (next_ >= files_.size()) return std::nullopt;
     const auto& [path, index] = files_[next_++];
-    return SourceFrame{ReadImageRgb(path), path.filename().string(), index};
+    SourceFrame frame;
+    frame.image = ReadImageRgb(path);
+    frame.name = path.filename().string();
+    frame.index = index;
+    return frame;
   }
   int64_t size_hint() const override { return static_cast<int64_t>(files_.size()); }
 
@@ -65,18 +70,10 @@ class VideoSource : public FrameSource {
       if (!capture_.read(bgr) || bgr.empty()) return std::nullopt;
       const int64_t index = position_++;
       if (index % options_.frame_interval != 0) continue;
-      cv::Mat rgb;
-      cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
       SourceFrame frame;
       frame.index = index;
       frame.name = "frame_" + std::to_string(index);
-      frame.image.width = rgb.cols;
-      frame.image.height = rgb.rows;
-      frame.image.pixels.resize(static_cast<size_t>(rgb.cols) * rgb.rows * 3);
-      for (int y = 0; y < rgb.rows; ++y) {
-        std::copy(rgb.ptr<uint8_t>(y), rgb.ptr<uint8_t>(y) + 3 * rgb.cols,
-                  frame.image.pixels.begin() + static_cast<long>(y) * 3 * rgb.cols);
-      }
+      frame.image = RgbImageFromBgr(bgr);
       ++returned_;
       return frame;
     }
@@ -95,11 +92,30 @@ class VideoSource : public FrameSource {
 bool FrameSourceOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(frame_interval, 1);
   SCAL3R_CHECK_OPTION_GE(max_frames, 0);
+  SCAL3R_CHECK_OPTION_GE(queue_size, 1);
+  SCAL3R_CHECK_OPTION_GT(stream_timeout_s, 0.0);
+  if (drop_frames != "oldest" && drop_frames != "newest" && drop_frames != "never") {
+    spdlog::error("invalid option: drop_frames is oldest, newest or never (got '{}')", drop_frames);
+    return false;
+  }
+  return true;
+}
+
+bool IsLiveInput(const std::string& input) {
+  if (input.rfind("cam:", 0) == 0 || input.rfind("/dev/video", 0) == 0) return true;
+  // scheme://... with a scheme of letters, digits, + - . (RFC 3986), e.g. rtsp, http, https, udp.
+  const size_t colon = input.find("://");
+  if (colon == std::string::npos || colon == 0 || !std::isalpha(static_cast<unsigned char>(input[0]))) return false;
+  for (size_t i = 0; i < colon; ++i) {
+    const unsigned char c = static_cast<unsigned char>(input[i]);
+    if (!std::isalnum(c) && c != '+' && c != '-' && c != '.') return false;
+  }
   return true;
 }
 
 std::unique_ptr<FrameSource> FrameSource::Open(const std::filesystem::path& path, const FrameSourceOptions& options) {
   SCAL3R_THROW_CHECK(options.Check()) << "invalid FrameSourceOptions";
+  if (IsLiveInput(path.string())) return OpenLiveSource(path.string(), options);
   SCAL3R_THROW_CHECK(std::filesystem::exists(path)) << path.string() << ": no such file or folder";
   if (std::filesystem::is_directory(path)) return std::make_unique<FolderSource>(ListImages(path), options);
   return std::make_unique<VideoSource>(path, options);

@@ -1,5 +1,7 @@
-// Input frames for `scal3r run`: an image folder (files sorted by name; jpg, jpeg, png, bmp) or a
-// video file (decoded with OpenCV), with a frame interval and a frame limit.
+// Input frames for `scal3r run`: an image folder (files sorted by name; jpg, jpeg, png, bmp), a
+// video file (decoded with OpenCV), or a live input (io/live_source.h: a camera, `cam:N` or
+// /dev/videoN, or a network stream URL that OpenCV's FFmpeg backend opens, rtsp:// or http://
+// MJPEG), with a frame interval and a frame limit.
 #pragma once
 
 #include <filesystem>
@@ -16,14 +18,37 @@ struct FrameSourceOptions {
   int frame_interval = 1;  // keep every n-th frame. >= 1
   int max_frames = 0;      // 0: all
 
+  // Live inputs only (files and folders are read at the consumer's pace and never drop a frame).
+  // Frames are captured as they come into a queue of `queue_size`; when it is full (the model is
+  // slower than the camera), `drop_frames` says which frame goes: "oldest" (the longest-waiting one:
+  // the run follows the camera with the least delay), "newest" (the one arriving: the run sees
+  // stretches of consecutive frames), or "never" (capture waits: a camera's driver then drops
+  // frames itself and a network stream backs up in the socket).
+  std::string drop_frames = "oldest";
+  int queue_size = 2;
+  // A live input that gives no frame for this long has ended (also the time allowed to open it).
+  double stream_timeout_s = 10.0;
+
   bool Check() const;
 };
 
 struct SourceFrame {
   RgbImage image;
   std::string name;     // file name, or "frame_<n>" for videos
-  int64_t index = 0;    // position in the input (before the interval)
+  int64_t index = 0;    // position in the input (before the interval; a live input counts dropped frames)
+  // Capture time in seconds since the Unix epoch (live inputs); else unset.
+  std::optional<double> timestamp_s;
 };
+
+// What a source read and let go so far (live inputs; a file source drops nothing).
+struct FrameSourceStats {
+  bool live = false;
+  int64_t captured = 0;  // frames read from the camera or stream (after the interval)
+  int64_t dropped = 0;   // ... of which dropped by the queue's policy
+};
+
+// Whether `input` names a live input: cam:N, /dev/video*, or a URL (scheme://...).
+bool IsLiveInput(const std::string& input);
 
 class FrameSource {
  public:
@@ -38,6 +63,7 @@ class FrameSource {
   virtual std::optional<SourceFrame> Next() = 0;
   // Number of frames that will be returned, when known (folders), else 0.
   virtual int64_t size_hint() const = 0;
+  virtual FrameSourceStats stats() const { return {}; }
 };
 
 }  // namespace scal3r

@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "scal3r/io/opencv_image.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -135,17 +136,7 @@ RgbImage ReadImageRgb(const std::filesystem::path& path) {
   // IMREAD_COLOR applies the EXIF orientation (as Pillow's exif_transpose).
   const cv::Mat bgr = cv::imread(path.string(), cv::IMREAD_COLOR);
   SCAL3R_THROW_CHECK(!bgr.empty()) << "cannot decode image " << path.string();
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  RgbImage image;
-  image.width = rgb.cols;
-  image.height = rgb.rows;
-  image.pixels.resize(static_cast<size_t>(rgb.cols) * rgb.rows * 3);
-  for (int y = 0; y < rgb.rows; ++y) {
-    std::copy(rgb.ptr<uint8_t>(y), rgb.ptr<uint8_t>(y) + 3 * rgb.cols,
-              image.pixels.begin() + static_cast<long>(y) * 3 * rgb.cols);
-  }
-  return image;
+  return RgbImageFromBgr(bgr);
 }
 
 void WriteImageRgb(const std::filesystem::path& path, const RgbImage& image) {

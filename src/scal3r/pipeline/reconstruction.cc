@@ -254,6 +254,10 @@ class FramePreprocessor {
     const std::vector<float> planes = NormalizeToPlanes(in.pre.image);
     in.image = torch::from_blob(const_cast<float*>(planes.data()), {1, 3, height_, width_}).clone().to(device_);
     in.stamp = static_cast<double>(frame.index);
+    if (frame.timestamp_s) {  // a live input's capture time
+      in.stamp = *frame.timestamp_s;
+      return in;
+    }
     const std::string stem = std::filesystem::path(frame.name).stem().string();
     char* end = nullptr;
     const double parsed = std::strtod(stem.c_str(), &end);
@@ -369,7 +373,8 @@ class RunOutputWriter {
   // `poses` has one pose per view; `frame_hw` the preprocessed size. The run's time (`total`) is
   // read once the point cloud is written.
   void Finish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes, bool stamps_from_names,
-              const nlohmann::ordered_json& options, std::array<int, 2> frame_hw, const Timer& total,
+              const nlohmann::ordered_json& options, const FrameSourceStats& input,
+              std::array<int, 2> frame_hw, const Timer& total,
               ReconstructionSummary* summary) {
     partial_trajectory_.close();
     partial_keyframes_.close();
@@ -419,6 +424,9 @@ class RunOutputWriter {
                          {"peak_rss_mib", static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0)},
                          {"interrupted", summary->interrupted},
                          {"dropped_views", summary->dropped_views},
+                         {"live_input", input.live},
+                         {"captured_frames", input.live ? input.captured : summary->frames},
+                         {"dropped_frames", input.dropped},
                          {"frame_hw", frame_hw}};
     // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
     report["dropped_views"] = dropped_;
@@ -574,7 +582,9 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
                                               : std::string("backbone preprocessing")},
           {"crop", o.crop},
           {"cache_window", o.cache_window}, {"kf_gate", gate}, {"frame_interval", o.frames.frame_interval},
-          {"max_frames", o.frames.max_frames}, {"reset_interval", o.reset_interval},
+          {"max_frames", o.frames.max_frames}, {"drop_frames", o.frames.drop_frames},
+          {"queue_size", o.frames.queue_size}, {"stream_timeout_s", o.frames.stream_timeout_s},
+          {"reset_interval", o.reset_interval},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
@@ -688,13 +698,20 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       break;
     }
   }
+  if (!summary.interrupted && InterruptRequested()) summary.interrupted = true;  // while waiting for a live frame
   SCAL3R_THROW_CHECK(summary.frames > 0) << o.input.string() << ": no frames";
+  const FrameSourceStats input_stats = source->stats();
+  summary.input_dropped_frames = input_stats.dropped;
+  if (input_stats.dropped > 0) {
+    spdlog::info("{}: {} of {} captured frames dropped (--drop-frames {}, queue of {})", o.input.string(),
+                 input_stats.dropped, input_stats.captured, o.frames.drop_frames, o.frames.queue_size);
+  }
 
   // Final poses: the optimised graph, the chain (PGO off) or the backbone's own poses.
   std::vector<Rigid3d> poses = pipeline.Finalize();
   if (!relative_pose) poses = absolute;
   writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
-                OptionsReport(o, b, relative_pose, pipeline_options),
+                OptionsReport(o, b, relative_pose, pipeline_options), input_stats,
                 {preprocessor.height(), preprocessor.width()}, total, &summary);
   for (const ExportFormat format : o.exports) {
     ExportOptions e;

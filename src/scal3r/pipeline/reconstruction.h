@@ -31,8 +31,10 @@ struct FramePointMap {
 };
 
 struct ReconstructionOptions {
-  // Image folder, video file, or a `synth:` spec (render/synth.h: frames rendered on the fly, the
-  // ground truth written into `out` as groundtruth.tum, intrinsics.txt, revisits.txt, world.json).
+  // Image folder, video file, a live input (io/live_source.h: cam:N, /dev/videoN, or a stream URL
+  // such as rtsp:// or http:// MJPEG; trajectory timestamps are then capture times in Unix
+  // seconds), or a `synth:` spec (render/synth.h: frames rendered on the fly, the ground truth
+  // written into `out` as groundtruth.tum, intrinsics.txt, revisits.txt, world.json).
   std::filesystem::path input;
   // When not empty, the frames in this order instead of the listing of `input` (which then only
   // names the run); benchmarks pass a dataset's frames this way.
@@ -103,6 +105,9 @@ struct ReconstructionSummary {
   bool interrupted = false;
   // Views dropped because a backbone output held NaN or Inf (run.json "dropped_views" lists them).
   int64_t dropped_views = 0;
+  // Live input: captured frames the queue dropped (FrameSourceOptions::drop_frames); run.json
+  // "captured_frames" and "dropped_frames".
+  int64_t input_dropped_frames = 0;
 };
 
 // The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").

@@ -1,5 +1,5 @@
 scal3r_add_library(NAME util
-  SRCS logging.cc file_util.cc sha256.cc process_stats.cc interrupt.cc
+  SRCS logging.cc file_util.cc sha256.cc process_stats.cc interrupt.cc net_util.cc
   PUBLIC_DEPS spdlog::spdlog)
 
 # Header-only helpers for tests (util/testing.h): knows where ../shared is.
