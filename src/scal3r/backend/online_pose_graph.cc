@@ -46,9 +46,10 @@ OnlinePoseGraph::~OnlinePoseGraph() {
 
 void OnlinePoseGraph::AddFactor(const PoseGraphFactor& factor) {
   factors_.push_back(factor);
-  const PoseGraphFactor* f = &factors_.back();
-  factors_of_node_[f->a].push_back(f);
-  if (f->b != f->a) factors_of_node_[f->b].push_back(f);
+  const FactorList::iterator it = std::prev(factors_.end());
+  const PoseGraphFactor* f = &*it;
+  factors_of_node_[f->a].push_back(it);
+  if (f->b != f->a) factors_of_node_[f->b].push_back(it);
   const size_t pa = position_.at(f->a), pb = position_.at(f->b);
   if ((pa > pb ? pa - pb : pb - pa) > static_cast<size_t>(options_.loop_gap)) {
     want_global_ = true;
@@ -65,12 +66,95 @@ void OnlinePoseGraph::DistributeLoopCorrection(const PoseGraphFactor& loop) {
   const Rigid3d target = values_.at(r) * r_from_t;
   const Vector6d xi = (target * values_.at(t).Inverse()).Log();  // world-frame correction
   const size_t pr = position_.at(r), pt = position_.at(t);
-  for (size_t k = pr + 1; k < order_.size(); ++k) {
+  for (size_t i = FirstAfter(pr); i < order_.size(); ++i) {
+    const size_t k = position_.at(order_[i]);
     const double alpha = k >= pt ? 1.0 : static_cast<double>(k - pr) / static_cast<double>(pt - pr);
-    Rigid3d& x = values_.at(order_[k]);
+    Rigid3d& x = values_.at(order_[i]);
     x = Rigid3d::Exp(alpha * xi) * x;
   }
   ++generation_;
+}
+
+size_t OnlinePoseGraph::FirstAfter(size_t position) const {
+  return static_cast<size_t>(
+      std::upper_bound(order_.begin(), order_.end(), position,
+                       [this](size_t p, node_t n) { return p < position_.at(n); }) - order_.begin());
+}
+
+void OnlinePoseGraph::Retire(node_t id, node_t anchor) {
+  SCAL3R_THROW_CHECK(values_.count(id) > 0) << "Retire: node " << id << " is not in the graph";
+  SCAL3R_THROW_CHECK(values_.count(anchor) > 0) << "Retire: anchor " << anchor << " is not in the graph";
+  SCAL3R_THROW_CHECK(id != anchor && id != order_.front()) << "Retire: node " << id << " cannot leave";
+  to_retire_.emplace_back(id, anchor);
+}
+
+void OnlinePoseGraph::ApplyRetirements() {
+  if (to_retire_.empty() || order_.empty()) return;
+  // Nodes of the window stay until they are out of it.
+  const size_t newest = position_.at(order_.back());
+  std::vector<std::pair<node_t, node_t>> later;
+  for (const auto& [id, anchor] : to_retire_) {
+    if (values_.count(id) == 0) continue;
+    if (newest - position_.at(id) < static_cast<size_t>(options_.window_size) || values_.count(anchor) == 0) {
+      later.emplace_back(id, anchor);
+      continue;
+    }
+    RetireNow(id, anchor);
+  }
+  to_retire_.swap(later);
+}
+
+void OnlinePoseGraph::RetireNow(node_t id, node_t anchor) {
+  const Rigid3d anchor_from_id = values_.at(anchor).Between(values_.at(id));
+  // x_id = x_anchor O (O = anchor_from_id). With e = Log(m^-1 x_a^-1 x_b) (priors: Log(m^-1 x_a)):
+  //   id = b:  Log(m^-1 x_a^-1 x_anchor O) = Ad(O^-1) Log((m O^-1)^-1 x_a^-1 x_anchor)
+  //   id = a:  Log(m^-1 O^-1 x_anchor^-1 x_b) = Log((O m)^-1 x_anchor^-1 x_b)
+  //   prior:   Log(m^-1 x_anchor O) = Ad(O^-1) Log((m O^-1)^-1 x_anchor)
+  // and |W Ad(O^-1) e'| = |W e|: the same cost, robust kernel included.
+  const Rigid3d O_inv = anchor_from_id.Inverse();
+  const Matrix6d ad_O_inv = O_inv.Adjoint();
+  const auto linked = [&](node_t a, node_t b) {
+    for (const FactorList::iterator& it : factors_of_node_[a]) {
+      if ((it->a == a && it->b == b) || (it->a == b && it->b == a)) return true;
+    }
+    return false;
+  };
+  std::vector<PoseGraphFactor> moved;
+  std::vector<FactorList::iterator> gone = std::move(factors_of_node_[id]);
+  factors_of_node_.erase(id);
+  for (const FactorList::iterator& it : gone) {
+    const PoseGraphFactor& f = *it;
+    const node_t other = f.a == id ? f.b : f.a;
+    if (other != id) {
+      std::vector<FactorList::iterator>& of_other = factors_of_node_[other];
+      of_other.erase(std::remove(of_other.begin(), of_other.end(), it), of_other.end());
+    }
+    // A factor to the anchor is constant now; a quaternion residual has no exact form; priors and
+    // factors to nodes already linked to the anchor are dropped.
+    if (other != anchor && other != id && f.residual == ResidualType::kLog && !linked(anchor, other)) {
+      PoseGraphFactor g = f;
+      if (f.b == id) {
+        g.b = anchor;
+        g.measured = f.measured * O_inv;
+        g.sqrt_information = f.sqrt_information * ad_O_inv;
+      } else {
+        g.a = anchor;
+        g.measured = anchor_from_id * f.measured;
+      }
+      moved.push_back(g);
+    }
+  }
+  // A background solve may hold pointers to them: they wait in the graveyard (splice keeps the
+  // addresses) until no solve runs.
+  for (const FactorList::iterator& it : gone) graveyard_.splice(graveyard_.end(), factors_, it);
+  const size_t position = position_.at(id);
+  order_.erase(order_.begin() + static_cast<long>(FirstAfter(position)) - 1);
+  position_.erase(id);
+  values_.erase(id);
+  retired_[id] = Retired{anchor, anchor_from_id};
+  for (const PoseGraphFactor& g : moved) {
+    if (!linked(g.a, g.b)) AddFactor(g);
+  }
 }
 
 OnlinePoseGraph::Job OnlinePoseGraph::MakeJob() const {
@@ -86,14 +170,21 @@ OnlinePoseGraph::Job OnlinePoseGraph::MakeJob() const {
 
 void OnlinePoseGraph::ApplyResult(Result result) {
   const auto it = values_.find(result.last_node);
+  if (it == values_.end()) {  // it left the graph (Retire) while the solve ran: solve again
+    want_global_ = true;
+    return;
+  }
   // Correction of the newest node the solve saw, for the nodes added since.
   const Rigid3d correction = result.values.at(result.last_node) * it->second.Inverse();
   const size_t last_position = position_.at(result.last_node);
-  for (size_t k = last_position + 1; k < order_.size(); ++k) {
+  for (size_t k = FirstAfter(last_position); k < order_.size(); ++k) {
     Rigid3d& x = values_.at(order_[k]);
     x = correction * x;
   }
-  for (auto& [id, x] : result.values) values_.at(id) = x;
+  for (auto& [id, x] : result.values) {
+    const auto v = values_.find(id);
+    if (v != values_.end()) v->second = x;  // (a node retired since follows its anchor)
+  }
   ++globals_applied_;
 }
 
@@ -143,8 +234,16 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       want_global_ = true;
     }
   }
+  // Nodes leave (Retire) while no solve reads the factors.
+  ApplyRetirements();
+  bool idle = true;
+  if (options_.background) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    idle = !busy_;
+  }
+  if (idle) graveyard_.clear();
   values_[id] = initial;
-  position_[id] = order_.size();
+  position_[id] = next_position_++;
   order_.push_back(id);
 
   // New factors and queued ones whose nodes now exist.
@@ -188,7 +287,8 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
   for (const node_t n : window) {
     const auto it = factors_of_node_.find(n);
     if (it == factors_of_node_.end()) continue;
-    for (const PoseGraphFactor* f : it->second) {
+    for (const FactorList::iterator& fi : it->second) {
+      const PoseGraphFactor* f = &*fi;
       if (in_window.insert(f).second) window_factors.push_back(f);
     }
   }
@@ -223,10 +323,12 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
   return out;
 }
 
-const Rigid3d& OnlinePoseGraph::Estimate(node_t id) const {
+Rigid3d OnlinePoseGraph::Estimate(node_t id) const {
   const auto it = values_.find(id);
-  SCAL3R_THROW_CHECK(it != values_.end()) << "no estimate for node " << id;
-  return it->second;
+  if (it != values_.end()) return it->second;
+  const auto r = retired_.find(id);
+  SCAL3R_THROW_CHECK(r != retired_.end()) << "no estimate for node " << id;
+  return values_.at(r->second.anchor) * r->second.anchor_from_node;
 }
 
 double OnlinePoseGraph::Cost() const {
@@ -253,6 +355,8 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
       if (result.generation == generation_) ApplyResult(std::move(result));
     }
   }
+  ApplyRetirements();
+  graveyard_.clear();
   std::vector<const PoseGraphFactor*> all;
   all.reserve(factors_.size());
   for (const PoseGraphFactor& f : factors_) all.push_back(&f);

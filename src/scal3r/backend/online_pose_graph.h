@@ -12,6 +12,7 @@
 
 #include <condition_variable>
 #include <deque>
+#include <list>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -69,10 +70,22 @@ class OnlinePoseGraph {
   OnlineUpdateResult Update(node_t id, const Rigid3d& initial,
                             const std::vector<PoseGraphFactor>& factors);
 
-  // Current estimate of a node (throws for unknown ids).
-  const Rigid3d& Estimate(node_t id) const;
+  // Node `id` leaves the graph and becomes a fixed offset to `anchor` (an older node that stays:
+  // its keyframe), as keyframe-based SLAM keeps its non-keyframes; memory stays bounded by the
+  // nodes kept. Each factor of `id` is re-expressed exactly on `anchor` under that rigid attachment
+  // (the residual is the same function of the poses) and kept when it is the only factor between
+  // `anchor` and its other node, else dropped (its information is the approximation; the graph
+  // stays connected). Applied at the next Update once `id` is outside the window (a background
+  // solve running then still sees the node; its result skips it); the first node never leaves. Throws for an unknown id or
+  // anchor, or an anchor that has left.
+  void Retire(node_t id, node_t anchor);
+
+  // Current estimate of a node (throws for unknown ids); a retired node's follows its anchor.
+  Rigid3d Estimate(node_t id) const;
+  // The nodes in the graph (retired ones are not).
   const std::map<node_t, Rigid3d>& estimates() const { return values_; }
   const std::vector<node_t>& insertion_order() const { return order_; }
+  size_t num_retired() const { return retired_.size(); }
   size_t num_factors() const { return factors_.size(); }
   int num_global_solves_applied() const { return globals_applied_; }
   // Total cost (sum of factor costs) of the current estimates.
@@ -98,18 +111,31 @@ class OnlinePoseGraph {
     int generation = 0;
   };
 
+  using FactorList = std::list<PoseGraphFactor>;
   void AddFactor(const PoseGraphFactor& factor);
+  void ApplyRetirements();
+  void RetireNow(node_t id, node_t anchor);
+  // Index in order_ of the first node inserted after `position`.
+  size_t FirstAfter(size_t position) const;
   void DistributeLoopCorrection(const PoseGraphFactor& loop);
   Job MakeJob() const;
   void ApplyResult(Result result);
   void WorkerLoop();
 
   OnlinePoseGraphOptions options_;
-  std::deque<PoseGraphFactor> factors_;  // stable addresses: the worker reads them by pointer
-  std::unordered_map<node_t, std::vector<const PoseGraphFactor*>> factors_of_node_;
-  std::unordered_map<node_t, size_t> position_;
-  std::vector<node_t> order_;
+  FactorList factors_;  // stable addresses: the worker reads them by pointer
+  FactorList graveyard_;  // factors of retired nodes a background solve may still read
+  std::unordered_map<node_t, std::vector<FactorList::iterator>> factors_of_node_;
+  std::unordered_map<node_t, size_t> position_;  // insertion index (kept nodes)
+  size_t next_position_ = 0;
+  std::vector<node_t> order_;                    // kept nodes in insertion order
   std::map<node_t, Rigid3d> values_;
+  struct Retired {
+    node_t anchor;
+    Rigid3d anchor_from_node;
+  };
+  std::unordered_map<node_t, Retired> retired_;
+  std::vector<std::pair<node_t, node_t>> to_retire_;  // (id, anchor) waiting for ApplyRetirements
   std::vector<PoseGraphFactor> queued_;
   bool want_global_ = false;
   int updates_since_global_ = 0;

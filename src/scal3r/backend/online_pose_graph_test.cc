@@ -106,5 +106,94 @@ TEST(OnlinePoseGraph, QueuesFactorsAndAddsWeakPriors) {
   EXPECT_THROW(online.Update(1, Rigid3d(), {}), Error);
 }
 
+// A retired node's factors, re-expressed on its anchor, are the same functions of the poses when
+// the node is held at anchor * offset: for both orientations, any poses, the robust kernel on.
+TEST(OnlinePoseGraph, RetiredFactorsKeepTheirCostUnderTheRigidAttachment) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const auto random_pose = [&](double scale) {
+    Vector6d xi;
+    for (int k = 0; k < 6; ++k) xi(k) = scale * n(rng);
+    return Rigid3d::Exp(xi);
+  };
+  OnlinePoseGraphOptions options;
+  options.background = false;
+  options.window_size = 1;
+  options.weak_prior_for_isolated_nodes = false;
+  OnlinePoseGraph g(options);
+  const Rigid3d x0 = random_pose(1.0), x1 = random_pose(1.0), x2 = random_pose(1.0), x3 = random_pose(1.0);
+  PoseGraphFactor f12 = RelativePoseFactor(1, 2, random_pose(0.3));  // id = a
+  PoseGraphFactor f31 = RelativePoseFactor(3, 1, random_pose(0.3));  // id = b (node 3 is older in the factor)
+  f12.robust = RobustKernel::Huber(0.5);
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) f31.sqrt_information(r, c) += 0.1 * n(rng);  // a full W
+  }
+  g.Update(0, x0, {AnchorPrior(0, x0)});
+  g.Update(1, x1, {RelativePoseFactor(0, 1, random_pose(0.2))});
+  g.Update(2, x2, {f12});
+  g.Update(3, x3, {RelativePoseFactor(2, 3, random_pose(0.2)), f31});
+  const Rigid3d anchor_from_1 = g.Estimate(0).Between(g.Estimate(1));
+  g.Retire(1, 0);
+  g.Update(4, random_pose(1.0), {RelativePoseFactor(3, 4, random_pose(0.2))});  // applies it
+  ASSERT_EQ(g.num_retired(), 1u);
+  EXPECT_EQ(g.estimates().count(1), 0u);
+  EXPECT_TRUE(g.Estimate(1).ToMatrix().isApprox((g.Estimate(0) * anchor_from_1).ToMatrix(), 1e-12));
+  const PoseGraph kept = g.ToPoseGraph();
+  const PoseGraphFactor* g02 = nullptr;
+  const PoseGraphFactor* g30 = nullptr;
+  for (const PoseGraphFactor& f : kept.factors()) {
+    EXPECT_TRUE(f.a != 1 && f.b != 1);
+    if (f.a == 0 && f.b == 2) g02 = &f;
+    if (f.a == 3 && f.b == 0) g30 = &f;
+  }
+  ASSERT_NE(g02, nullptr);
+  ASSERT_NE(g30, nullptr);
+  for (int trial = 0; trial < 20; ++trial) {
+    const Rigid3d y0 = random_pose(1.0), y2 = random_pose(1.0), y3 = random_pose(1.0);
+    const Rigid3d y1 = y0 * anchor_from_1;
+    EXPECT_NEAR(FactorCost(*g02, y0, y2), FactorCost(f12, y1, y2), 1e-9 * (1 + FactorCost(f12, y1, y2)));
+    EXPECT_NEAR(FactorCost(*g30, y3, y0), FactorCost(f31, y3, y1), 1e-9 * (1 + FactorCost(f31, y3, y1)));
+  }
+  EXPECT_THROW(g.Retire(1, 0), Error);  // gone already
+  EXPECT_THROW(g.Retire(0, 2), Error);  // the first node stays
+}
+
+// The stream of RunStream with every non-keyframe (all but every 5th) leaving once 30 nodes old:
+// the graph holds the keyframes and the recent nodes, every node keeps an estimate, and the final
+// trajectory stays close to the full graph's (the dropped measurements are the approximation).
+TEST(OnlinePoseGraph, KeyframeSkeletonStaysBoundedAndAccurate) {
+  const int n = 400;
+  const Stream s = MakeStream(n, 43);
+  double error[2] = {0, 0};
+  size_t kept_nodes = 0, kept_factors[2] = {0, 0};
+  for (int bounded = 0; bounded < 2; ++bounded) {
+    OnlinePoseGraphOptions options;
+    options.background = true;
+    options.loop_gap = 20;
+    options.global_every = 50;
+    OnlinePoseGraph online(options);
+    for (int t = 0; t < n; ++t) {
+      const Rigid3d initial =
+          t == 0 ? s.truth[0] : online.Estimate(t - 1) * s.measured_step[static_cast<size_t>(t)].Inverse();
+      online.Update(t, initial, s.factors[static_cast<size_t>(t)]);
+      const int old = t - 30;
+      if (bounded == 1 && old > 0 && old % 5 != 0) online.Retire(old, old - old % 5);
+    }
+    online.Finalize();
+    for (int t = 0; t < n; ++t) {
+      error[bounded] += (online.Estimate(t).translation() - s.truth[static_cast<size_t>(t)].translation()).norm() / n;
+    }
+    kept_factors[bounded] = online.num_factors();
+    if (bounded == 1) kept_nodes = online.estimates().size();
+  }
+  // 80 keyframes + the last 30 nodes (of which 6 keyframes).
+  EXPECT_EQ(kept_nodes, 80u + 24u);
+  EXPECT_LT(kept_factors[1], kept_factors[0] / 2);
+  EXPECT_LT(error[1], 0.5);
+  EXPECT_LT(error[1], 2.0 * error[0] + 0.05) << "full graph " << error[0];
+  std::printf("mean error: full graph %.4f, skeleton %.4f; factors %zu vs %zu\n", error[0], error[1],
+              kept_factors[0], kept_factors[1]);
+}
+
 }  // namespace
 }  // namespace scal3r

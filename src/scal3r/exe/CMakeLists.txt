@@ -1,5 +1,5 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc synth.cc train.cc train_loop.cc demo.cc benchmark.cc
+  SRCS command.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc bench_soak.cc synth.cc train.cc train_loop.cc demo.cc benchmark.cc
   PUBLIC_DEPS scal3r::eval scal3r::render scal3r::pipeline scal3r::train scal3r::backend scal3r::mapping scal3r::nn scal3r::util
   PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
 target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)

@@ -16,6 +16,7 @@
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/exe/bench_loop.h"
 #include "scal3r/exe/bench_pgo.h"
+#include "scal3r/exe/bench_soak.h"
 #include "scal3r/exe/bench_synth.h"
 #include "scal3r/exe/command.h"
 #include "scal3r/io/checkpoint.h"
@@ -223,7 +224,26 @@ int RunBench(int argc, char** argv) {
   synth->add_option("--sizes", synth_options.sizes, "Comma-separated WxH")->capture_default_str();
   synth->add_option("--frames", synth_options.frames, "Frames per case (0: 300 small, 60 large)");
   synth->add_option("--json", synth_options.json, "Write the figures as JSON");
+  BenchSoakOptions soak_options;
+  CLI::App* soak = app.add_subcommand("soak", "A long run (PGO, keyframes, loops) per memory mode, each in its own "
+                                      "process: RSS and backend latency per window of frames");
+  soak->add_option("--frames", soak_options.frames, "Frames of the rendered sequence")->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  soak->add_option("--window", soak_options.window, "Frames per window")->check(CLI::PositiveNumber)->capture_default_str();
+  soak->add_option("--world", soak_options.world, "indoor or outdoor")->check(CLI::IsMember({"indoor", "outdoor"}))
+      ->capture_default_str();
+  soak->add_option("--seed", soak_options.seed, "World seed")->capture_default_str();
+  soak->add_option("--modes", soak_options.modes, "Comma-separated: bounded (the default run), keep-all "
+                   "(--keep-all-state)")->capture_default_str();
+  soak->add_option("--weights", soak_options.weights, "Backbone (default: the embedded model, with its loop model)");
+  soak->add_option("--loop-weights", soak_options.loop_weights, "Loop model");
+  soak->add_option("--precision", soak_options.precision, "fp32 or bf16")->check(CLI::IsMember({"fp32", "bf16"}))
+      ->capture_default_str();
+  soak->add_option("--threads", soak_options.threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
+  soak->add_option("--out", soak_options.out, "Keep the runs' folders here (default: a temporary folder, removed)");
+  soak->add_option("--json", soak_options.json, "Write the figures as JSON (a windows array per mode)");
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  if (soak->parsed()) return RunGuarded([&] { return BenchSoak(soak_options); });
   if (synth->parsed()) return RunGuarded([&] { return BenchSynth(synth_options); });
   if (loop->parsed()) return RunGuarded([&] { return BenchLoop(loop_options); });
   if (pgo->parsed()) {

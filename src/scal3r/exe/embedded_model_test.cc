@@ -158,6 +158,42 @@ TEST_F(EmbeddedModelTest, Bf16RunsFollowTheFloat32Trajectory) {
   EXPECT_NE(r.err.find("fp16 needs a CUDA device"), std::string::npos) << r.err;
 }
 
+// The default run drops what no later view reads and spools the keyframes' points and the
+// per-frame records to the run folder; --keep-all-state holds everything (the earlier behaviour):
+// the outputs are the same bytes, and no spool file is left.
+TEST_F(EmbeddedModelTest, KeepAllStateGivesTheSameOutputs) {
+  const char* modes[2] = {"bounded", "keep_all"};
+  for (int m = 0; m < 2; ++m) {
+    std::vector<std::string> args = {"run", "--input", "synth:indoor?seed=1001&frames=80&fps=10", "--out",
+                                     (dir_ / modes[m]).string(), "--sync-global-solves", "--threads", "2",
+                                     "--reset-interval", "30"};
+    if (m == 1) args.push_back("--keep-all-state");
+    const auto r = testing::RunScal3r(args, dir_);
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+  }
+  for (const char* f : {"trajectory.tum", "keyframes.txt", "points.ply", "cameras.json"}) {
+    const std::string a = ReadFileToString(dir_ / "bounded" / f), b = ReadFileToString(dir_ / "keep_all" / f);
+    EXPECT_FALSE(a.empty()) << f;
+    EXPECT_TRUE(a == b) << f << " differs";
+  }
+  const auto a = nlohmann::json::parse(ReadFileToString(dir_ / "bounded" / "run.json"));
+  const auto b = nlohmann::json::parse(ReadFileToString(dir_ / "keep_all" / "run.json"));
+  EXPECT_FALSE(a["options"]["keep_all_state"].get<bool>());
+  EXPECT_TRUE(b["options"]["keep_all_state"].get<bool>());
+  ASSERT_EQ(a["frames"].size(), b["frames"].size());
+  EXPECT_GT(a["frames"].size(), 80u);  // + the overlap views of the resets
+  for (size_t i = 0; i < a["frames"].size(); ++i) {
+    for (const char* k : {"view", "frame", "keyframe", "loops"}) EXPECT_EQ(a["frames"][i][k], b["frames"][i][k]) << i << k;
+  }
+  EXPECT_GT(a["summary"]["keyframes"].get<int>(), 2);
+  EXPECT_GT(a["summary"]["points"].get<int>(), 0);
+  for (const char* m : modes) {
+    for (const char* spool : {".points.spool", ".frames.spool"}) {
+      EXPECT_FALSE(std::filesystem::exists(dir_ / m / spool)) << m << "/" << spool;
+    }
+  }
+}
+
 // TTT3R's state update (nn/state_update.h; parity in nn/ttt3r_parity_test) through `scal3r run`:
 // recorded in run.json, a different but sane trajectory, and its flags refused without it.
 TEST_F(EmbeddedModelTest, Ttt3rStateUpdateRunsAndIsRecorded) {

@@ -93,6 +93,9 @@ int RunRun(int argc, char** argv) {
   app.add_option("--export", exports, "Also export the run: colmap, nerfstudio (comma-separated; into OUT/<format>/)")
       ->delimiter(',')
       ->check(CLI::IsMember({"colmap", "nerfstudio"}));
+  app.add_flag("--keep-all-state", o.pipeline.keep_all_state, "Hold every view's camera token and histories, and the "
+               "keyframes' points and per-frame records in memory (the default drops what no later view reads and "
+               "spools the rest to OUT; same outputs, flat memory on long runs)");
   bool sync_global = false;
   app.add_flag("--sync-global-solves", sync_global, "Run the pose graph's global solves inside the update instead of "
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");

@@ -11,15 +11,26 @@ namespace scal3r {
 
 void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>& points) {
   const bool sources = std::any_of(points.begin(), points.end(), [](const ColoredPoint& p) { return p.frame >= 0; });
+  size_t i = 0;
+  WritePly(path, static_cast<int64_t>(points.size()), sources, [&](ColoredPoint* p) {
+    if (i >= points.size()) return false;
+    *p = points[i++];
+    return true;
+  });
+}
+
+void WritePly(const std::filesystem::path& path, int64_t count, bool sources,
+              const std::function<bool(ColoredPoint*)>& next) {
   WriteFileAtomically(path, [&](std::ostream& out) {
     const std::string header = "ply\nformat binary_little_endian 1.0\ncomment written by scal3r\nelement vertex " +
-                               std::to_string(points.size()) +
+                               std::to_string(count) +
                                "\nproperty float x\nproperty float y\nproperty float z\n"
                                "property uchar red\nproperty uchar green\nproperty uchar blue\n" +
                                (sources ? "property int frame\nproperty float u\nproperty float v\n" : "") +
                                "end_header\n";
     out.write(header.data(), static_cast<std::streamsize>(header.size()));
-    for (const ColoredPoint& p : points) {
+    int64_t written = 0;
+    for (ColoredPoint p; next(&p); ++written) {
       out.write(reinterpret_cast<const char*>(p.position.data()), 3 * sizeof(float));  // x86: little endian
       const uint8_t rgb[3] = {p.r, p.g, p.b};
       out.write(reinterpret_cast<const char*>(rgb), 3);
@@ -29,6 +40,8 @@ void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>
         out.write(reinterpret_cast<const char*>(&p.v), sizeof(float));
       }
     }
+    SCAL3R_THROW_CHECK(written == count) << path.string() << ": " << written << " points written, the header says "
+                                         << count;
   });
 }
 

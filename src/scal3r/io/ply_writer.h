@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -24,6 +25,12 @@ struct ColoredPoint {
 // Replaces `path` atomically; the source properties are written when any point has frame >= 0.
 // Throws scal3r::Error naming the path on failure.
 void WritePly(const std::filesystem::path& path, const std::vector<ColoredPoint>& points);
+
+// The same, streamed: `count` points that `next` fills one at a time (returning false after the
+// last), so that a large cloud need not be held; `sources` says whether the frame/u/v properties
+// are written. Throws scal3r::Error naming the path when `next` gives another number of points.
+void WritePly(const std::filesystem::path& path, int64_t count, bool sources,
+              const std::function<bool(ColoredPoint*)>& next);
 
 // Reads what WritePly writes (binary little-endian; float x, y, z, uchar red, green, blue, and
 // optionally int frame, float u, float v).

@@ -22,6 +22,7 @@ bool OnlinePipelineOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(subsample, 1);
   SCAL3R_CHECK_OPTION_GE(descriptor_size, 14);
   SCAL3R_CHECK_OPTION_GE(global_prior_sigma, 0.0);
+  SCAL3R_CHECK_OPTION_GE(pgo_full_views, 0);
   return buffer.Check() && keyframes.Check() && pgo.Check() && loop.Check();
 }
 
@@ -148,7 +149,10 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     std::vector<frame_t> read = last_pruned_;
     read.push_back(t);
     for (const frame_t v : read) {
-      if (graph_->estimates().count(v)) pgo_history_[v] = graph_->Estimate(v);
+      if (graph_->estimates().count(v)) {
+        pgo_history_[v] = graph_->Estimate(v);
+        maybe_held_.push_back(v);
+      }
     }
     r.world_from_cam = pgo_history_.at(t);
   } else {
@@ -187,6 +191,7 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     c10::InferenceMode guard;
     const torch::Tensor d = loop_model_(options_.loop_contrast_quirk ? (image + 1.0) * 0.5 : image, options_.descriptor_size).descriptor[0].to(torch::kFloat32).contiguous().cpu();
     const Eigen::VectorXf descriptor = Eigen::Map<const Eigen::VectorXf>(d.data_ptr<float>(), d.numel());
+    r.descriptor_s = timer.ElapsedSeconds();
     r.loops = loop_detector_->ProcessKeyframe(t, descriptor, [&](frame_t past) { return buffer_.InArchive(past); });
     for (const LoopCandidate& c : r.loops) buffer_.AddLoopCandidate(c.past_frame);
   }
@@ -205,7 +210,37 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     backbone_->Reset();
     buffer_.Reset();
   }
+  ForgetUnreachable(t);
   return r;
+}
+
+void OnlinePipeline::ForgetUnreachable(frame_t t) {
+  if (options_.keep_all_state) return;
+  maybe_held_.push_back(t);
+  std::sort(maybe_held_.begin(), maybe_held_.end());
+  maybe_held_.erase(std::unique(maybe_held_.begin(), maybe_held_.end()), maybe_held_.end());
+  const std::vector<frame_t>& buffer = buffer_.indices();
+  std::vector<frame_t> still;
+  for (const frame_t v : maybe_held_) {
+    if (keyframes_.count(v) > 0) continue;  // archived: a loop reference one day; kept
+    if (v == t || std::find(buffer.begin(), buffer.end(), v) != buffer.end()) {
+      still.push_back(v);
+      continue;
+    }
+    tokens_.erase(v);
+    chain_.erase(v);
+    pgo_history_.erase(v);
+    if (graph_ && options_.pgo_full_views > 0 && v > 0) to_retire_.insert(v);
+  }
+  maybe_held_ = std::move(still);
+  // Non-keyframes older than pgo_full_views leave the pose graph, fixed to their keyframe.
+  while (!to_retire_.empty() && *to_retire_.begin() + options_.pgo_full_views < t) {
+    const frame_t v = *to_retire_.begin();
+    to_retire_.erase(to_retire_.begin());
+    const auto after = keyframes_.lower_bound(v);
+    const frame_t anchor = after == keyframes_.begin() ? 0 : *std::prev(after);
+    graph_->Retire(v, anchor);
+  }
 }
 
 void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
@@ -233,6 +268,7 @@ void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
     backbone_->Reset();
     buffer_.Reset();
   }
+  ForgetUnreachable(t);
 }
 
 std::vector<Rigid3d> OnlinePipeline::Finalize() {

@@ -50,6 +50,17 @@ struct OnlinePipelineOptions {
   // STream3R's loop descriptor sees [0, 1] images through its [-1, 1] -> [0, 1] mapping, i.e.
   // contrast-halved [0.5, 1] images (stream3r.md 3.7); true replicates that.
   bool loop_contrast_quirk = false;
+  // false (default): the camera token and the chain / pose-graph histories of a view leave memory
+  // once no later view can read them (it left the reference buffer and is no keyframe: only buffer
+  // entries and archived keyframes are ever references, the newest view is chained from);
+  // the results are the same. true keeps every view's (the earlier behaviour, for comparison).
+  bool keep_all_state = false;
+  // The pose graph keeps every view of the last this many; an older non-keyframe leaves it as a
+  // fixed offset to the latest keyframe before it (OnlinePoseGraph::Retire: its measurements are
+  // re-expressed on that keyframe where they are the only link, else dropped), so that its size
+  // grows with the keyframes only. 0 (or keep_all_state): every view stays, as the reference does.
+  // Sequences shorter than this run as if it were 0.
+  int pgo_full_views = 1000;
 
   bool Check() const;
 };
@@ -64,6 +75,7 @@ struct ViewResult {
   std::vector<LoopCandidate> loops;
   bool state_committed = false;
   double forward_s = 0.0, keyframe_s = 0.0, pgo_s = 0.0, loop_s = 0.0;
+  double descriptor_s = 0.0;  // the loop descriptor's network, part of loop_s (the rest: the search)
   // The first backbone output of this view holding a NaN or Inf ("relative_poses", "camera_token",
   // "points_cam", "conf_cam", "keyframe_points", "keyframe_conf", "world_from_cam"; not the
   // predicted intrinsics, which only cameras.json reads), empty when all are finite. Such a view is dropped: its measurements never reach the pose graph
@@ -97,10 +109,17 @@ class OnlinePipeline {
 
   const std::set<frame_t>& keyframes() const { return keyframes_; }
   int64_t num_views() const { return next_view_; }
+  // Views whose camera token is held (OnlinePipelineOptions::keep_all_state).
+  size_t held_tokens() const { return tokens_.size(); }
+  size_t held_histories() const { return chain_.size() + pgo_history_.size(); }
+  // Views in the pose graph (OnlinePipelineOptions::pgo_full_views); 0 without PGO.
+  size_t graph_views() const { return graph_ ? graph_->estimates().size() : 0; }
 
  private:
   // The rest of ProcessView for a view with a non-finite output (ViewResult::non_finite).
   void DropView(frame_t t, bool reset, ViewResult* r);
+  // The end of every view: forgets what no later view can read (keep_all_state false).
+  void ForgetUnreachable(frame_t t);
 
   OnlinePipelineOptions options_;
   std::shared_ptr<nn::Backbone> backbone_;
@@ -118,6 +137,9 @@ class OnlinePipeline {
   // `_buffer_indices` of the reference: the buffer right after the previous view's pruning (a
   // reset empties the buffer but not this list); PGO read-back and keyframe syncing use it.
   std::vector<frame_t> last_pruned_;
+  // Non-keyframe views that may still have a token or history entry (ForgetUnreachable's candidates).
+  std::vector<frame_t> maybe_held_;
+  std::set<frame_t> to_retire_;  // forgotten non-keyframes waiting to leave the pose graph
 };
 
 }  // namespace scal3r

@@ -50,6 +50,78 @@ TEST(OnlinePipeline, Scal3rQueriesTheBufferAndGatesState) {
   EXPECT_FALSE(second.state_committed);  // gated: a non-keyframe runs read-only
 }
 
+// What no later view reads leaves memory (keep_all_state false): the held camera tokens stay
+// within the buffer, the keyframes and the newest view, and every pose is the one of the pipeline
+// that keeps everything, bit for bit (PGO with synchronous global solves, resets every 20 views).
+TEST(OnlinePipeline, ForgetsWhatNoLaterViewReadsWithTheSameResult) {
+  nn::Cut3rModel model = TinyModel("pts3d+pose+relative_pose");
+  OnlinePipelineOptions options;
+  options.keyframes.num_init_frames = 5;
+  options.keyframes.overlap_threshold = std::numeric_limits<double>::max();  // keyframes: the first 5
+  options.keyframes.min_confidence = 1.0;
+  options.buffer.kf_window = 3;
+  options.buffer.nkf_buffer_size = 2;
+  options.pgo.background = false;
+  options.pgo.global_every = 25;
+  OnlinePipelineOptions keep_all = options;
+  keep_all.keep_all_state = true;
+  OnlinePipeline bounded(model, options, 80), full(model, keep_all, 80);
+  torch::manual_seed(9);
+  size_t most_held = 0;
+  for (int i = 0; i < 80; ++i) {
+    const torch::Tensor image = torch::rand({1, 3, 16, 24}) * 2 - 1;
+    const bool reset = (i + 1) % 20 == 0;
+    const ViewResult a = bounded.ProcessView(image, reset);
+    const ViewResult b = full.ProcessView(image, reset);
+    ASSERT_EQ(a.world_from_cam.ToMatrix(), b.world_from_cam.ToMatrix()) << "view " << i;
+    ASSERT_EQ(a.chain_world_from_cam.ToMatrix(), b.chain_world_from_cam.ToMatrix()) << "view " << i;
+    ASSERT_EQ(a.references.model_order, b.references.model_order) << "view " << i;
+    most_held = std::max(most_held, bounded.held_tokens());
+  }
+  EXPECT_EQ(full.held_tokens(), 80u);
+  EXPECT_EQ(bounded.keyframes().size(), 5u);
+  // The buffer (3 keyframes + 2 non-keyframes + the newest), the 5 keyframes, the view itself.
+  EXPECT_LE(most_held, 5u + 3u + 1u);
+  EXPECT_LE(bounded.held_histories(), 2 * (5u + 3u + 1u));
+  const std::vector<Rigid3d> pa = bounded.Finalize(), pb = full.Finalize();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (size_t v = 0; v < pa.size(); ++v) EXPECT_EQ(pa[v].ToMatrix(), pb[v].ToMatrix()) << v;
+}
+
+// With pgo_full_views, non-keyframes older than that leave the pose graph (fixed to their
+// keyframe): the graph holds the keyframes and the recent views, and every view keeps a finite
+// pose.
+TEST(OnlinePipeline, OldNonKeyframesLeaveThePoseGraph) {
+  nn::Cut3rModel model = TinyModel("pts3d+pose+relative_pose");
+  OnlinePipelineOptions options;
+  options.keyframes.num_init_frames = 5;
+  options.keyframes.overlap_threshold = std::numeric_limits<double>::max();
+  options.keyframes.min_confidence = 1.0;
+  options.pgo.background = false;
+  options.pgo_full_views = 15;
+  OnlinePipelineOptions keep_all = options;
+  keep_all.pgo_full_views = 0;
+  OnlinePipeline bounded(model, options, 60), full(model, keep_all, 60);
+  torch::manual_seed(10);
+  size_t most = 0;
+  for (int i = 0; i < 60; ++i) {
+    const torch::Tensor image = torch::rand({1, 3, 16, 24}) * 2 - 1;
+    bounded.ProcessView(image, (i + 1) % 25 == 0);
+    full.ProcessView(image, (i + 1) % 25 == 0);
+    if (i >= 30) most = std::max(most, bounded.graph_views());
+  }
+  EXPECT_EQ(full.graph_views(), 60u);
+  // 5 keyframes + the last 15 views + the window's and the buffer's delay.
+  EXPECT_LE(most, 5u + 15u + 12u);
+  const std::vector<Rigid3d> a = bounded.Finalize(), b = full.Finalize();
+  ASSERT_EQ(a.size(), 60u);
+  ASSERT_EQ(b.size(), 60u);
+  // (Random weights: the relative poses disagree with each other, so the two optima are not
+  // compared here; backend/online_pose_graph_test measures the skeleton's accuracy.)
+  for (size_t v = 0; v < a.size(); ++v) ASSERT_TRUE(a[v].ToMatrix().allFinite()) << v;
+  EXPECT_EQ(a[0].ToMatrix(), b[0].ToMatrix());  // the anchored first view
+}
+
 // The STream3R backbone in the same loop, with the keyframe-only cache (the gate) and the global
 // pose initialisation of its TUM setting: only committed views enter the KV cache.
 TEST(OnlinePipeline, Stream3rKeyframeOnlyCache) {

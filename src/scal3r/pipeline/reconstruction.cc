@@ -39,6 +39,131 @@ struct KeyframePoints {
   std::vector<Eigen::Vector2f> pixels;  // where each was seen, in the original frame (OpenCV pixels)
 };
 
+// The keyframes' points for points.ply, in the order they came: spooled to a file in the run
+// folder and read back once at the end, so that memory stays flat over a long run; or held
+// (keep_all_state: the earlier behaviour, for comparison).
+class KeyframeCloudStore {
+ public:
+  KeyframeCloudStore(std::filesystem::path spool, bool in_memory) : spool_(std::move(spool)), in_memory_(in_memory) {
+    std::filesystem::remove(spool_);
+    if (!in_memory_) {
+      out_.open(spool_, std::ios::binary | std::ios::trunc);
+      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write";
+    }
+  }
+  ~KeyframeCloudStore() {
+    out_.close();
+    std::error_code ignored;
+    std::filesystem::remove(spool_, ignored);
+  }
+
+  // The keyframe as stored, valid until the next Add.
+  const KeyframePoints& Add(KeyframePoints kp) {
+    points_ += static_cast<int64_t>(kp.points.size());
+    if (kp.row >= 0 && !kp.points.empty()) sources_ = true;
+    if (in_memory_) {
+      held_.push_back(std::move(kp));
+      return held_.back();
+    }
+    const int64_t header[3] = {kp.view, kp.row, static_cast<int64_t>(kp.points.size())};
+    out_.write(reinterpret_cast<const char*>(header), sizeof(header));
+    Write(kp.points);
+    Write(kp.colors);
+    Write(kp.pixels);
+    SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write (disk full?)";
+    last_ = std::move(kp);
+    return last_;
+  }
+  int64_t points() const { return points_; }
+  bool sources() const { return sources_; }  // a point knows its frame (ply_writer.h)
+
+  // Every keyframe in order, one at a time: Rewind() after the last Add, then Next() until false.
+  void Rewind() {
+    next_ = 0;
+    if (in_memory_) return;
+    out_.close();
+    in_.open(spool_, std::ios::binary);
+    SCAL3R_THROW_CHECK(in_.good()) << spool_.string() << ": cannot read the spooled points back";
+  }
+  bool Next(KeyframePoints* kp) {
+    if (in_memory_) {
+      if (next_ >= held_.size()) return false;
+      *kp = held_[next_++];
+      return true;
+    }
+    int64_t header[3];
+    if (!in_.read(reinterpret_cast<char*>(header), sizeof(header))) return false;
+    kp->view = header[0];
+    kp->row = static_cast<int32_t>(header[1]);
+    Read(in_, header[2], &kp->points);
+    Read(in_, header[2], &kp->colors);
+    Read(in_, header[2], &kp->pixels);
+    SCAL3R_THROW_CHECK(in_.good()) << spool_.string() << ": truncated";
+    return true;
+  }
+
+ private:
+  template <typename T>
+  void Write(const std::vector<T>& v) {
+    out_.write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * sizeof(T)));
+  }
+  template <typename T>
+  static void Read(std::istream& in, int64_t n, std::vector<T>* v) {
+    v->resize(static_cast<size_t>(n));
+    in.read(reinterpret_cast<char*>(v->data()), static_cast<std::streamsize>(v->size() * sizeof(T)));
+  }
+
+  std::filesystem::path spool_;
+  bool in_memory_;
+  std::ofstream out_;
+  std::ifstream in_;
+  std::vector<KeyframePoints> held_;
+  size_t next_ = 0;
+  KeyframePoints last_;
+  int64_t points_ = 0;
+  bool sources_ = false;
+};
+
+// run.json's per-frame records: one JSON line each in a spool file, read back at the end; or held
+// (keep_all_state).
+class FrameRecordStore {
+ public:
+  FrameRecordStore(std::filesystem::path spool, bool in_memory) : spool_(std::move(spool)), in_memory_(in_memory) {
+    std::filesystem::remove(spool_);
+    if (!in_memory_) {
+      out_.open(spool_, std::ios::trunc);
+      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write";
+    }
+  }
+  ~FrameRecordStore() {
+    out_.close();
+    std::error_code ignored;
+    std::filesystem::remove(spool_, ignored);
+  }
+  void Add(nlohmann::ordered_json record) {
+    if (in_memory_) {
+      held_.push_back(std::move(record));
+    } else {
+      out_ << record.dump() << "\n";
+    }
+  }
+  // All records (call once, at the end).
+  nlohmann::ordered_json TakeAll() {
+    if (in_memory_) return std::move(held_);
+    out_.close();
+    nlohmann::ordered_json all = nlohmann::ordered_json::array();
+    std::ifstream in(spool_);
+    for (std::string line; std::getline(in, line);) all.push_back(nlohmann::ordered_json::parse(line));
+    return all;
+  }
+
+ private:
+  std::filesystem::path spool_;
+  bool in_memory_;
+  std::ofstream out_;
+  nlohmann::ordered_json held_ = nlohmann::ordered_json::array();
+};
+
 }  // namespace
 
 std::string ResolveBackbone(const ReconstructionOptions& o) {
@@ -288,8 +413,10 @@ class FramePreprocessor {
 // replaces everything atomically by the final versions and writes run.json.
 class RunOutputWriter {
  public:
-  RunOutputWriter(const ReconstructionOptions& o, const std::string& intrinsics_source) : o_(o) {
-    std::filesystem::create_directories(o.out);
+  RunOutputWriter(const ReconstructionOptions& o, const std::string& intrinsics_source)
+      : o_(CreateOutputFolder(o)),
+        clouds_(o.out / ".points.spool", o.pipeline.keep_all_state),
+        records_(o.out / ".frames.spool", o.pipeline.keep_all_state) {
     cameras_.source = intrinsics_source;
     if (!o.calib.empty()) {
       cameras_.calibration = ReadCameraCalibration(o.calib);
@@ -331,9 +458,8 @@ class RunOutputWriter {
               NetworkToOriginalPixel(Eigen::Vector2d(x, y), in.pre, frame.image.width, frame.image.height).cast<float>());
         }
       }
-      clouds_.push_back(std::move(kp));
+      added = &clouds_.Add(std::move(kp));
       partial_keyframes_ << r.view << "\n" << std::flush;
-      added = &clouds_.back();
     }
     if (!r.non_finite.empty()) {
       dropped_.push_back({{"view", r.view}, {"frame", frame.index}, {"name", frame.name}, {"output", r.non_finite}});
@@ -360,8 +486,9 @@ class RunOutputWriter {
     }
     nlohmann::ordered_json loops = nlohmann::ordered_json::array();
     for (const LoopCandidate& l : r.loops) loops.push_back({l.query_frame, l.past_frame});
-    timings_.push_back({{"view", r.view}, {"frame", frame.index}, {"forward_s", r.forward_s},
+    records_.Add({{"view", r.view}, {"frame", frame.index}, {"forward_s", r.forward_s},
                         {"keyframe_s", r.keyframe_s}, {"pgo_s", r.pgo_s}, {"loop_s", r.loop_s},
+                  {"descriptor_s", r.descriptor_s},
                         {"keyframe", r.keyframe.is_keyframe}, {"loops", loops},
                         {"rss_mib", static_cast<double>(CurrentRssBytes()) / (1024.0 * 1024.0)}});
     return added;
@@ -393,27 +520,33 @@ class RunOutputWriter {
     std::string keyframe_lines;
     for (const frame_t k : keyframes) keyframe_lines += std::to_string(k) + "\n";
     WriteFileAtomically(o_.out / "keyframes.txt", keyframe_lines);
-    std::vector<ColoredPoint> cloud;
-    for (const KeyframePoints& kp : clouds_) {
-      const Rigid3d& world_from_cam = poses[static_cast<size_t>(kp.view)];
-      for (size_t i = 0; i < kp.points.size(); ++i) {
-        ColoredPoint p;
-        p.position = (world_from_cam * kp.points[i].cast<double>()).cast<float>();
-        p.r = kp.colors[i][0];
-        p.g = kp.colors[i][1];
-        p.b = kp.colors[i][2];
-        p.frame = kp.row;
-        p.u = kp.pixels[i].x();
-        p.v = kp.pixels[i].y();
-        cloud.push_back(p);
+    // points.ply streamed from the keyframes' points, placed with the final poses.
+    clouds_.Rewind();
+    KeyframePoints kp;
+    size_t i = 0;
+    bool have = false;
+    WritePly(o_.out / "points.ply", clouds_.points(), clouds_.sources(), [&](ColoredPoint* p) {
+      while (!have || i >= kp.points.size()) {
+        if (!clouds_.Next(&kp)) return false;
+        have = true;
+        i = 0;
       }
-    }
-    WritePly(o_.out / "points.ply", cloud);
+      const Rigid3d& world_from_cam = poses[static_cast<size_t>(kp.view)];
+      p->position = (world_from_cam * kp.points[i].cast<double>()).cast<float>();
+      p->r = kp.colors[i][0];
+      p->g = kp.colors[i][1];
+      p->b = kp.colors[i][2];
+      p->frame = kp.row;
+      p->u = kp.pixels[i].x();
+      p->v = kp.pixels[i].y();
+      ++i;
+      return true;
+    });
     cameras_.network_width = frame_hw[1];
     cameras_.network_height = frame_hw[0];
     ComputeMedianIntrinsics(&cameras_);
     WriteRunCameras(o_.out / "cameras.json", cameras_);
-    summary->points = static_cast<int64_t>(cloud.size());
+    summary->points = clouds_.points();
     summary->keyframes = static_cast<int64_t>(keyframes.size());
     summary->seconds = total.ElapsedSeconds();
     nlohmann::ordered_json report;
@@ -430,11 +563,16 @@ class RunOutputWriter {
                          {"frame_hw", frame_hw}};
     // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
     report["dropped_views"] = dropped_;
-    report["frames"] = timings_;
+    report["frames"] = records_.TakeAll();
     WriteFileAtomically(o_.out / "run.json", report.dump(2) + "\n");
   }
 
  private:
+  static const ReconstructionOptions& CreateOutputFolder(const ReconstructionOptions& o) {
+    std::filesystem::create_directories(o.out);
+    return o;
+  }
+
   // The frame's intrinsics: predicted (STream3R) or estimated from its self point map, at the
   // network input and mapped back to the original frame.
   void AddCamera(const ViewResult& r, const SourceFrame& frame, const FramePreprocessor::Input& in) {
@@ -489,8 +627,8 @@ class RunOutputWriter {
   std::vector<bool> is_overlap_;        // per view
   std::vector<int64_t> frame_of_view_;  // source index per view
   std::vector<double> stamp_of_view_;
-  std::vector<KeyframePoints> clouds_;
-  nlohmann::ordered_json timings_ = nlohmann::ordered_json::array();
+  KeyframeCloudStore clouds_;
+  FrameRecordStore records_;
   nlohmann::ordered_json dropped_ = nlohmann::ordered_json::array();
 };
 
@@ -584,7 +722,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"cache_window", o.cache_window}, {"kf_gate", gate}, {"frame_interval", o.frames.frame_interval},
           {"max_frames", o.frames.max_frames}, {"drop_frames", o.frames.drop_frames},
           {"queue_size", o.frames.queue_size}, {"stream_timeout_s", o.frames.stream_timeout_s},
-          {"reset_interval", o.reset_interval},
+          {"reset_interval", o.reset_interval}, {"keep_all_state", o.pipeline.keep_all_state},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},

@@ -57,6 +57,9 @@ struct ReconstructionOptions {
   int cache_window = 0;      // STream3R: 0 causal KV cache, else anchor + last n frames
   int reset_interval = 0;    // reset the state every N frames (0: never); adds overlap views
   bool relative_pose = true;  // false: CUT3R's own absolute poses (the global-anchor baseline)
+  // pipeline.keep_all_state false (default) also keeps the run's memory flat over long inputs: the
+  // keyframes' points (for points.ply) and run.json's per-frame records go to spool files in
+  // `out` and are read back at the end; true holds them (the earlier behaviour). Same outputs.
   OnlinePipelineOptions pipeline;
   std::string device = "cpu";
   // The backbone's compute precision: fp32, bf16 (CPU: oneDNN, ~4x faster on AVX-512 bf16
