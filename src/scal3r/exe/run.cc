@@ -96,6 +96,9 @@ int RunRun(int argc, char** argv) {
   app.add_flag("--keep-all-state", o.pipeline.keep_all_state, "Hold every view's camera token and histories, and the "
                "keyframes' points and per-frame records in memory (the default drops what no later view reads and "
                "spools the rest to OUT; same outputs, flat memory on long runs)");
+  app.add_option("--pgo-full-views", o.pipeline.pgo_full_views, "The pose graph keeps every view of the last N; older "
+                 "non-keyframes leave it as fixed offsets to their keyframe (0: keep every view)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   bool sync_global = false;
   app.add_flag("--sync-global-solves", sync_global, "Run the pose graph's global solves inside the update instead of "
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");

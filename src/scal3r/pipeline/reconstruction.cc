@@ -147,21 +147,30 @@ class FrameRecordStore {
       out_ << record.dump() << "\n";
     }
   }
-  // All records (call once, at the end).
-  nlohmann::ordered_json TakeAll() {
-    if (in_memory_) return std::move(held_);
-    out_.close();
-    nlohmann::ordered_json all = nlohmann::ordered_json::array();
-    std::ifstream in(spool_);
-    for (std::string line; std::getline(in, line);) all.push_back(nlohmann::ordered_json::parse(line));
-    return all;
+  // All records as a JSON array, one record per line (call once, at the end): streamed from the
+  // spool, never held whole.
+  void WriteArray(std::ostream& os) {
+    os << "[";
+    bool first = true;
+    const auto line = [&](const std::string& record) {
+      os << (first ? "\n    " : ",\n    ") << record;
+      first = false;
+    };
+    if (in_memory_) {
+      for (const nlohmann::ordered_json& r : held_) line(r.dump());
+    } else {
+      out_.close();
+      std::ifstream in(spool_);
+      for (std::string record; std::getline(in, record);) line(record);
+    }
+    os << (first ? "]" : "\n  ]");
   }
 
  private:
   std::filesystem::path spool_;
   bool in_memory_;
   std::ofstream out_;
-  nlohmann::ordered_json held_ = nlohmann::ordered_json::array();
+  std::vector<nlohmann::ordered_json> held_;
 };
 
 }  // namespace
@@ -563,8 +572,14 @@ class RunOutputWriter {
                          {"frame_hw", frame_hw}};
     // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
     report["dropped_views"] = dropped_;
-    report["frames"] = records_.TakeAll();
-    WriteFileAtomically(o_.out / "run.json", report.dump(2) + "\n");
+    // run.json with the per-frame records last, streamed (a long run's are large).
+    std::string head = report.dump(2);
+    head.erase(head.size() - 2);  // "\n}"
+    WriteFileAtomically(o_.out / "run.json", [&](std::ostream& os) {
+      os << head << ",\n  \"frames\": ";
+      records_.WriteArray(os);
+      os << "\n}\n";
+    });
   }
 
  private:
@@ -723,6 +738,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"max_frames", o.frames.max_frames}, {"drop_frames", o.frames.drop_frames},
           {"queue_size", o.frames.queue_size}, {"stream_timeout_s", o.frames.stream_timeout_s},
           {"reset_interval", o.reset_interval}, {"keep_all_state", o.pipeline.keep_all_state},
+          {"pgo_full_views", o.pipeline.pgo_full_views},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
