@@ -85,6 +85,38 @@ TEST(BenchCli, PgoPacedWithSmootherYardstick) {
   std::filesystem::remove_all(dir);
 }
 
+// bench soak on a short rendered sequence (the embedded model): both memory modes, each in its own
+// process, windows with RSS and backend latency, the runs' folders kept with --out; bad windows.
+TEST(BenchCli, SoakBothModes) {
+  const auto dir = testing::MakeTempDir("bench_cli");
+  const testing::CliResult r = testing::RunScal3r(
+      {"bench", "soak", "--frames", "40", "--window", "20", "--threads", "2", "--out", (dir / "runs").string(),
+       "--json", (dir / "s.json").string()},
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "s.json"));
+  for (const char* mode : {"bounded", "keep-all"}) {
+    const auto& m = j["modes"][mode];
+    ASSERT_EQ(m["windows"].size(), 2u) << mode;
+    for (const auto& w : m["windows"]) {
+      EXPECT_GT(w["rss_mib"].get<double>(), 0.0);
+      EXPECT_GE(w["backend_p99_ms"].get<double>(), w["backend_median_ms"].get<double>());
+      EXPECT_GT(w["backend_median_ms"].get<double>(), 0.0);
+    }
+    EXPECT_EQ(m["windows"][1]["frames"].get<int>(), 40);
+    EXPECT_EQ(m["pose_graph_views"].get<int>(), 40);  // shorter than --pgo-full-views
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir / "runs" / mode / "trajectory.tum")) << mode;
+  }
+  EXPECT_EQ(j["windows"], j["modes"]["bounded"]["windows"]);
+  EXPECT_GT(j["final_rss_ratio"].get<double>(), 0.0);
+  const auto options = nlohmann::json::parse(ReadFileToString(dir / "runs" / "keep-all" / "run.json"))["options"];
+  EXPECT_TRUE(options["keep_all_state"].get<bool>());
+  const testing::CliResult bad = testing::RunScal3r({"bench", "soak", "--frames", "10", "--window", "20"}, dir);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--window at most --frames"), std::string::npos) << bad.err;
+  std::filesystem::remove_all(dir);
+}
+
 TEST(BenchCli, TrainTiny) {
   const auto dir = testing::MakeTempDir("bench_cli");
   const testing::CliResult r = testing::RunScal3r(

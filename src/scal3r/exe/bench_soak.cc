@@ -126,9 +126,12 @@ int BenchSoak(const BenchSoakOptions& o) {
     const double p99_ratio = last["backend_p99_ms"].get<double>() / first["backend_p99_ms"].get<double>();
     const nlohmann::json& s = run.at("summary");
     std::printf("  RSS from the end of window 1 to the end: %+.1f %%; backend p99 last / first window: %.2fx; "
-                "%lld keyframes, %lld loops, %.1f frames/s, peak RSS %.1f MiB, %.0f s\n",
+                "%lld keyframes, %lld loops, pose graph %lld views / %lld factors, %.1f frames/s, peak RSS %.1f MiB, "
+                "%.0f s\n",
                 100.0 * rss_growth, p99_ratio, static_cast<long long>(s.at("keyframes").get<int64_t>()),
-                static_cast<long long>(s.at("loops").get<int64_t>()), s.at("fps").get<double>(),
+                static_cast<long long>(s.at("loops").get<int64_t>()),
+                static_cast<long long>(s.at("pose_graph_views").get<int64_t>()),
+                static_cast<long long>(s.at("pose_graph_factors").get<int64_t>()), s.at("fps").get<double>(),
                 s.at("peak_rss_mib").get<double>(), seconds);
     nlohmann::ordered_json m;
     m["windows"] = windows;
@@ -138,6 +141,8 @@ int BenchSoak(const BenchSoakOptions& o) {
     m["loops"] = s.at("loops");
     m["fps"] = s.at("fps");
     m["peak_rss_mib"] = s.at("peak_rss_mib");
+    m["pose_graph_views"] = s.at("pose_graph_views");
+    m["pose_graph_factors"] = s.at("pose_graph_factors");
     m["seconds"] = seconds;
     json["modes"][mode] = m;
   }

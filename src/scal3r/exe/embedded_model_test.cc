@@ -186,6 +186,9 @@ TEST_F(EmbeddedModelTest, KeepAllStateGivesTheSameOutputs) {
     for (const char* k : {"view", "frame", "keyframe", "loops"}) EXPECT_EQ(a["frames"][i][k], b["frames"][i][k]) << i << k;
   }
   EXPECT_GT(a["summary"]["keyframes"].get<int>(), 2);
+  // Shorter than --pgo-full-views: every view stays in the pose graph.
+  EXPECT_EQ(a["summary"]["pose_graph_views"], a["summary"]["views"]);
+  EXPECT_EQ(a["summary"]["pose_graph_factors"], b["summary"]["pose_graph_factors"]);
   EXPECT_GT(a["summary"]["points"].get<int>(), 0);
   for (const char* m : modes) {
     for (const char* spool : {".points.spool", ".frames.spool"}) {

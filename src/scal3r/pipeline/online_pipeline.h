@@ -114,6 +114,7 @@ class OnlinePipeline {
   size_t held_histories() const { return chain_.size() + pgo_history_.size(); }
   // Views in the pose graph (OnlinePipelineOptions::pgo_full_views); 0 without PGO.
   size_t graph_views() const { return graph_ ? graph_->estimates().size() : 0; }
+  size_t graph_factors() const { return graph_ ? graph_->num_factors() : 0; }
 
  private:
   // The rest of ProcessView for a view with a non-finite output (ViewResult::non_finite).

@@ -569,6 +569,8 @@ class RunOutputWriter {
                          {"live_input", input.live},
                          {"captured_frames", input.live ? input.captured : summary->frames},
                          {"dropped_frames", input.dropped},
+                         {"pose_graph_views", summary->graph_views},
+                         {"pose_graph_factors", summary->graph_factors},
                          {"frame_hw", frame_hw}};
     // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
     report["dropped_views"] = dropped_;
@@ -863,6 +865,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
 
   // Final poses: the optimised graph, the chain (PGO off) or the backbone's own poses.
   std::vector<Rigid3d> poses = pipeline.Finalize();
+  summary.graph_views = static_cast<int64_t>(pipeline.graph_views());
+  summary.graph_factors = static_cast<int64_t>(pipeline.graph_factors());
   if (!relative_pose) poses = absolute;
   writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
                 OptionsReport(o, b, relative_pose, pipeline_options), input_stats,

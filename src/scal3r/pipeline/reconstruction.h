@@ -111,6 +111,8 @@ struct ReconstructionSummary {
   // Live input: captured frames the queue dropped (FrameSourceOptions::drop_frames); run.json
   // "captured_frames" and "dropped_frames".
   int64_t input_dropped_frames = 0;
+  // The pose graph at the end (OnlinePipelineOptions::pgo_full_views): views and factors kept.
+  int64_t graph_views = 0, graph_factors = 0;
 };
 
 // The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").
