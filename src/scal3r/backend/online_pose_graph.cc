@@ -44,12 +44,13 @@ OnlinePoseGraph::~OnlinePoseGraph() {
   if (worker_.joinable()) worker_.join();
 }
 
-void OnlinePoseGraph::AddFactor(const PoseGraphFactor& factor) {
+void OnlinePoseGraph::AddFactor(const PoseGraphFactor& factor, bool moved) {
   factors_.push_back(factor);
   const FactorList::iterator it = std::prev(factors_.end());
   const PoseGraphFactor* f = &*it;
   factors_of_node_[f->a].push_back(it);
   if (f->b != f->a) factors_of_node_[f->b].push_back(it);
+  if (moved) return;
   const size_t pa = position_.at(f->a), pb = position_.at(f->b);
   if ((pa > pb ? pa - pb : pb - pa) > static_cast<size_t>(options_.loop_gap)) {
     want_global_ = true;
@@ -153,7 +154,7 @@ void OnlinePoseGraph::RetireNow(node_t id, node_t anchor) {
   values_.erase(id);
   retired_[id] = Retired{anchor, anchor_from_id};
   for (const PoseGraphFactor& g : moved) {
-    if (!linked(g.a, g.b)) AddFactor(g);
+    if (!linked(g.a, g.b)) AddFactor(g, /*moved=*/true);
   }
 }
 
@@ -169,14 +170,13 @@ OnlinePoseGraph::Job OnlinePoseGraph::MakeJob() const {
 }
 
 void OnlinePoseGraph::ApplyResult(Result result) {
-  const auto it = values_.find(result.last_node);
-  if (it == values_.end()) {  // it left the graph (Retire) while the solve ran: solve again
-    want_global_ = true;
-    return;
-  }
-  // Correction of the newest node the solve saw, for the nodes added since.
-  const Rigid3d correction = result.values.at(result.last_node) * it->second.Inverse();
-  const size_t last_position = position_.at(result.last_node);
+  // Correction of the newest node the solve saw, for the nodes added since (that node may have
+  // left the graph meanwhile: its estimate then follows its anchor, and the nodes after the anchor
+  // are moved, a few of which the solve saw too: harmless, they are set from the result below).
+  const Rigid3d correction = result.values.at(result.last_node) * Estimate(result.last_node).Inverse();
+  const auto kept = position_.find(result.last_node);
+  const size_t last_position =
+      kept != position_.end() ? kept->second : position_.at(retired_.at(result.last_node).anchor);
   for (size_t k = FirstAfter(last_position); k < order_.size(); ++k) {
     Rigid3d& x = values_.at(order_[k]);
     x = correction * x;
@@ -259,6 +259,8 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
     }
   };
   for (const PoseGraphFactor& f : factors) {
+    SCAL3R_THROW_CHECK(retired_.count(f.a) == 0 && retired_.count(f.b) == 0)
+        << "factor " << f.a << " -> " << f.b << " names a node that left the graph (Retire)";
     SCAL3R_THROW_CHECK(f.a == id || f.b == id || (values_.count(f.a) && values_.count(f.b)))
         << "factor " << f.a << " -> " << f.b << " involves neither the new node " << id
         << " nor known nodes";

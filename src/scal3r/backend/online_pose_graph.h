@@ -112,7 +112,8 @@ class OnlinePoseGraph {
   };
 
   using FactorList = std::list<PoseGraphFactor>;
-  void AddFactor(const PoseGraphFactor& factor);
+  // `moved`: a factor re-expressed by a retirement (no new information: not a new loop edge).
+  void AddFactor(const PoseGraphFactor& factor, bool moved = false);
   void ApplyRetirements();
   void RetireNow(node_t id, node_t anchor);
   // Index in order_ of the first node inserted after `position`.

@@ -158,6 +158,34 @@ TEST(OnlinePoseGraph, RetiredFactorsKeepTheirCostUnderTheRigidAttachment) {
   EXPECT_THROW(g.Retire(0, 2), Error);  // the first node stays
 }
 
+// A loop edge re-expressed by a retirement carries no new information: it schedules no global
+// solve and no loop correction (which would move the newest nodes by its residual again).
+TEST(OnlinePoseGraph, RetirementAddsNoLoop) {
+  OnlinePoseGraphOptions options;
+  options.background = false;
+  options.window_size = 1;
+  options.loop_gap = 2;
+  options.global_every = 0;
+  OnlinePoseGraph g(options);
+  const Rigid3d step(SO3d(), Eigen::Vector3d(1, 0, 0));
+  g.Update(0, Rigid3d(), {AnchorPrior(0, Rigid3d())});
+  for (int t = 1; t <= 5; ++t) {
+    std::vector<PoseGraphFactor> f = {RelativePoseFactor(t - 1, t, step.Inverse())};
+    if (t == 5) f.push_back(RelativePoseFactor(1, 5, Rigid3d(SO3d(), Eigen::Vector3d(-4.2, 0, 0))));  // a loop
+    const OnlineUpdateResult r = g.Update(t, Rigid3d(SO3d(), Eigen::Vector3d(t, 0, 0)), f);
+    EXPECT_EQ(r.global_scheduled, t == 5) << t;
+  }
+  g.Retire(1, 0);  // its loop edge (1, 5) becomes (0, 5)
+  const OnlineUpdateResult r = g.Update(6, Rigid3d(SO3d(), Eigen::Vector3d(6, 0, 0)),
+                                        {RelativePoseFactor(5, 6, step.Inverse())});
+  EXPECT_EQ(g.num_retired(), 1u);
+  EXPECT_FALSE(r.global_scheduled);
+  bool moved = false;
+  for (const PoseGraphFactor& f : g.ToPoseGraph().factors()) moved = moved || (f.a == 0 && f.b == 5);
+  EXPECT_TRUE(moved);
+  EXPECT_THROW(g.Update(7, Rigid3d(), {RelativePoseFactor(1, 7, step)}), Error);  // names a retired node
+}
+
 // The stream of RunStream with every non-keyframe (all but every 5th) leaving once 30 nodes old:
 // the graph holds the keyframes and the recent nodes, every node keeps an estimate, and the final
 // trajectory stays close to the full graph's (the dropped measurements are the approximation).

@@ -110,7 +110,9 @@ class LiveSource : public FrameSource {
         device = "/dev/video" + n;
       }
       SCAL3R_THROW_CHECK(std::filesystem::exists(device)) << input << ": no such camera (" << device << " does not exist)";
-      SCAL3R_THROW_CHECK(capture.open(device, cv::CAP_V4L2, params))
+      // (OpenCV's V4L2 backend takes no open parameters: it refuses the timeouts and the open would
+      // fail; its own select timeout is 10 s, OPENCV_VIDEOIO_V4L_SELECT_TIMEOUT.)
+      SCAL3R_THROW_CHECK(capture.open(device, cv::CAP_V4L2))
           << input << ": cannot open the camera (" << device << " is busy, not a video capture device, or not readable)";
     } else {
       SCAL3R_THROW_CHECK(capture.open(input, cv::CAP_FFMPEG, params))
@@ -119,15 +121,10 @@ class LiveSource : public FrameSource {
     }
     spdlog::info("{}: live input ({} backend), queue of {}, drop frames: {}", input, capture.getBackendName(),
                  o.queue_size, o.drop_frames);
-    ++running_captures;
-    thread_ = std::thread([state = state_]() mutable {
-      Capture(state);
-      state.reset();  // the camera or stream closes here when the source is gone
-      --running_captures;
-    });
   }
 
   ~LiveSource() override {
+    if (!thread_.joinable()) return;  // never read
     std::unique_lock<std::mutex> lock(state_->mutex);
     state_->stop = true;
     state_->changed.notify_all();
@@ -143,6 +140,16 @@ class LiveSource : public FrameSource {
   }
 
   std::optional<SourceFrame> Next() override {
+    // Capture starts with the first request (frames that arrive while the model loads are not
+    // queued, dropped or counted).
+    if (!thread_.joinable()) {
+      ++running_captures;
+      thread_ = std::thread([state = state_]() mutable {
+        Capture(state);
+        state.reset();  // the camera or stream closes here when the source is gone
+        --running_captures;
+      });
+    }
     const FrameSourceOptions& o = state_->options;
     if (o.max_frames > 0 && returned_ >= o.max_frames) return std::nullopt;
     std::unique_lock<std::mutex> lock(state_->mutex);

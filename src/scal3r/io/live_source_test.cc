@@ -169,8 +169,9 @@ TEST(LiveSource, InterruptEndsAWaitForAStalledStream) {
   const auto start = std::chrono::steady_clock::now();
   {
     auto source = FrameSource::Open(server->url(), o);
-    EXPECT_EQ(RunningLiveCaptures(), 1);
+    EXPECT_EQ(RunningLiveCaptures(), 0);  // capture starts with the first Next()
     for (int i = 0; i < 30; ++i) ASSERT_TRUE(source->Next().has_value()) << i;
+    EXPECT_EQ(RunningLiveCaptures(), 1);
     std::thread signaller([] {
       std::this_thread::sleep_for(std::chrono::milliseconds(300));
       ::kill(::getpid(), SIGINT);

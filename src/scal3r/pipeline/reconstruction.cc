@@ -145,7 +145,9 @@ class FrameRecordStore {
       held_.push_back(std::move(record));
     } else {
       out_ << record.dump() << "\n";
+      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write (disk full?)";
     }
+    ++count_;
   }
   // All records as a JSON array, one record per line (call once, at the end): streamed from the
   // spool, never held whole.
@@ -156,13 +158,20 @@ class FrameRecordStore {
       os << (first ? "\n    " : ",\n    ") << record;
       first = false;
     };
+    int64_t written = 0;
     if (in_memory_) {
-      for (const nlohmann::ordered_json& r : held_) line(r.dump());
+      for (const nlohmann::ordered_json& r : held_) {
+        line(r.dump());
+        ++written;
+      }
     } else {
       out_.close();
       std::ifstream in(spool_);
-      for (std::string record; std::getline(in, record);) line(record);
+      SCAL3R_THROW_CHECK(in.good()) << spool_.string() << ": cannot read the spooled records back";
+      for (std::string record; std::getline(in, record); ++written) line(record);
     }
+    SCAL3R_THROW_CHECK(written == count_) << spool_.string() << ": " << written << " of " << count_
+                                          << " per-frame records read back";
     os << (first ? "]" : "\n  ]");
   }
 
@@ -171,6 +180,7 @@ class FrameRecordStore {
   bool in_memory_;
   std::ofstream out_;
   std::vector<nlohmann::ordered_json> held_;
+  int64_t count_ = 0;
 };
 
 }  // namespace
