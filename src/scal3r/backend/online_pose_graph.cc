@@ -5,6 +5,7 @@
 #include <unordered_set>
 
 #include "scal3r/backend/scal3r_factors.h"
+#include "scal3r/geometry/geometry_archive.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -364,6 +365,132 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
   for (const PoseGraphFactor& f : factors_) all.push_back(&f);
   const std::vector<node_t> variables(order_.begin() + (order_.empty() ? 0 : 1), order_.end());
   return PoseGraphOptimizer(options_.finalize).Optimize(&values_, all, variables);
+}
+
+namespace {
+
+void PutFactor(BinaryWriter& w, const PoseGraphFactor& f) {
+  w.Put(f.kind);
+  w.Put(f.a);
+  w.Put(f.b);
+  PutRigid(w, f.measured);
+  PutEigen(w, f.sqrt_information);
+  w.Put(f.residual);
+  w.Put(f.robust.type);
+  w.Put(f.robust.k);
+}
+
+PoseGraphFactor GetFactor(BinaryReader& r) {
+  PoseGraphFactor f;
+  f.kind = r.Get<PoseGraphFactor::Kind>();
+  f.a = r.Get<node_t>();
+  f.b = r.Get<node_t>();
+  f.measured = GetRigid(r);
+  f.sqrt_information = GetEigen<Matrix6d>(r);
+  f.residual = r.Get<ResidualType>();
+  f.robust.type = r.Get<RobustKernel::Type>();
+  f.robust.k = r.Get<double>();
+  return f;
+}
+
+template <typename Factors>
+void PutFactors(BinaryWriter& w, const Factors& factors) {
+  w.Put<uint64_t>(factors.size());
+  for (const PoseGraphFactor& f : factors) PutFactor(w, f);
+}
+
+template <typename Factors>
+void GetFactors(BinaryReader& r, Factors* factors) {
+  const uint64_t n = r.GetCount(sizeof(node_t) * 2 + 43 * sizeof(double));
+  for (uint64_t i = 0; i < n; ++i) factors->push_back(GetFactor(r));
+}
+
+}  // namespace
+
+void OnlinePoseGraph::Save(BinaryWriter& w) {
+  std::optional<Result> pending;
+  if (options_.background) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    cv_.wait(lock, [this] { return !busy_; });
+    pending = result_;
+  }
+  SCAL3R_THROW_CHECK(new_loops_.empty()) << "OnlinePoseGraph::Save inside an update";
+  w.Tag("pose_graph");
+  PutFactors(w, factors_);
+  w.Put<uint64_t>(next_position_);
+  w.PutVector(order_);
+  for (const node_t id : order_) w.Put<uint64_t>(position_.at(id));
+  PutRigidMap(w, values_);
+  std::map<node_t, Retired> retired(retired_.begin(), retired_.end());  // a fixed order in the file
+  w.Put<uint64_t>(retired.size());
+  for (const auto& [id, x] : retired) {
+    w.Put(id);
+    w.Put(x.anchor);
+    PutRigid(w, x.anchor_from_node);
+  }
+  w.Put<uint64_t>(to_retire_.size());
+  for (const auto& [id, anchor] : to_retire_) {
+    w.Put(id);
+    w.Put(anchor);
+  }
+  PutFactors(w, queued_);
+  w.Put<uint8_t>(want_global_);
+  w.Put<int32_t>(updates_since_global_);
+  w.Put<int32_t>(globals_applied_);
+  w.Put<int32_t>(generation_);
+  w.Put<uint8_t>(pending.has_value());
+  if (pending) {
+    PutRigidMap(w, pending->values);
+    w.Put(pending->last_node);
+    w.Put<int32_t>(pending->generation);
+  }
+}
+
+void OnlinePoseGraph::Load(BinaryReader& r) {
+  SCAL3R_THROW_CHECK(values_.empty() && retired_.empty() && factors_.empty())
+      << "OnlinePoseGraph::Load into a graph that is in use";
+  r.Expect("pose_graph");
+  GetFactors(r, &factors_);
+  for (FactorList::iterator it = factors_.begin(); it != factors_.end(); ++it) {
+    factors_of_node_[it->a].push_back(it);
+    if (it->b != it->a) factors_of_node_[it->b].push_back(it);
+  }
+  next_position_ = r.Get<uint64_t>();
+  order_ = r.GetVector<node_t>();
+  for (const node_t id : order_) position_[id] = r.Get<uint64_t>();
+  values_ = GetRigidMap<node_t>(r);
+  const uint64_t retired = r.GetCount(2 * sizeof(node_t) + 7 * sizeof(double));
+  for (uint64_t i = 0; i < retired; ++i) {
+    const node_t id = r.Get<node_t>();
+    const node_t anchor = r.Get<node_t>();
+    retired_[id] = Retired{anchor, GetRigid(r)};
+  }
+  const uint64_t to_retire = r.GetCount(2 * sizeof(node_t));
+  for (uint64_t i = 0; i < to_retire; ++i) {
+    const node_t id = r.Get<node_t>();
+    to_retire_.emplace_back(id, r.Get<node_t>());
+  }
+  GetFactors(r, &queued_);
+  want_global_ = r.Get<uint8_t>() != 0;
+  updates_since_global_ = r.Get<int32_t>();
+  globals_applied_ = r.Get<int32_t>();
+  generation_ = r.Get<int32_t>();
+  SCAL3R_THROW_CHECK(order_.size() == values_.size()) << r.name() << ": pose graph with " << order_.size()
+                                                      << " nodes in order but " << values_.size() << " values";
+  for (const PoseGraphFactor& f : factors_) {
+    SCAL3R_THROW_CHECK(values_.count(f.a) && values_.count(f.b))
+        << r.name() << ": pose graph factor " << f.a << " -> " << f.b << " names a node it does not hold";
+  }
+  if (r.Get<uint8_t>() != 0) {
+    Result pending;
+    pending.values = GetRigidMap<node_t>(r);
+    pending.last_node = r.Get<node_t>();
+    pending.generation = r.Get<int32_t>();
+    if (options_.background) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      result_ = std::move(pending);
+    }
+  }
 }
 
 }  // namespace scal3r

@@ -22,6 +22,7 @@
 
 #include "scal3r/backend/pose_graph.h"
 #include "scal3r/backend/pose_graph_optimizer.h"
+#include "scal3r/util/binary_archive.h"
 
 namespace scal3r {
 
@@ -92,6 +93,13 @@ class OnlinePoseGraph {
   double Cost() const;
   // The graph as a PoseGraph (copies).
   PoseGraph ToPoseGraph() const;
+
+  // The whole state (nodes, factors, retirements, queued factors, schedule) into a run checkpoint,
+  // after waiting for a running background solve (its result is saved as pending and applied at the
+  // first Update after Load, as it would have been). Load restores it into a graph made with the
+  // same options that has seen no Update; the results then continue bit for bit.
+  void Save(BinaryWriter& w);
+  void Load(BinaryReader& r);
 
   // Waits for background work, applies it, then solves the whole graph to convergence (first
   // node fixed).

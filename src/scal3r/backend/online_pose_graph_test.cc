@@ -1,6 +1,7 @@
 #include "scal3r/backend/online_pose_graph.h"
 
 #include <random>
+#include <sstream>
 
 #include <gtest/gtest.h>
 
@@ -221,6 +222,92 @@ TEST(OnlinePoseGraph, KeyframeSkeletonStaysBoundedAndAccurate) {
   EXPECT_LT(error[1], 2.0 * error[0] + 0.05) << "full graph " << error[0];
   std::printf("mean error: full graph %.4f, skeleton %.4f; factors %zu vs %zu\n", error[0], error[1],
               kept_factors[0], kept_factors[1]);
+}
+
+// Save / Load (a run checkpoint): a graph saved mid-stream (with retirements pending and done,
+// queued factors, loops) and loaded into a fresh one goes on exactly as the original: with
+// synchronous solves bit for bit at every update and after Finalize; with background solves (a
+// solve may be running at the save: Save waits for it and its result is applied after Load) as
+// accurately (the moments solves land at differ between any two runs, and with them the offsets
+// of retired nodes).
+TEST(OnlinePoseGraph, SavedAndLoadedGoesOnAsTheOriginal) {
+  const int n = 240;
+  const Stream s = MakeStream(n, 47);
+  for (const bool background : {false, true}) {
+    SCOPED_TRACE(background ? "background solves" : "synchronous solves");
+    OnlinePoseGraphOptions options;
+    options.background = background;
+    options.loop_gap = 20;
+    options.global_every = 30;
+    OnlinePoseGraph full(options);
+    auto run = std::make_unique<OnlinePoseGraph>(options);
+    const auto step = [&](OnlinePoseGraph& g, int t) {
+      const Rigid3d initial =
+          t == 0 ? s.truth[0] : g.Estimate(t - 1) * s.measured_step[static_cast<size_t>(t)].Inverse();
+      std::vector<PoseGraphFactor> factors = s.factors[static_cast<size_t>(t)];
+      // A factor to the next node, queued until it arrives.
+      if (t % 17 == 3) factors.push_back(RelativePoseFactor(t, t + 1, s.measured_step[static_cast<size_t>(t + 1)]));
+      g.Update(t, initial, factors);
+      const int old = t - 25;
+      if (old > 0 && old % 5 != 0) g.Retire(old, old - old % 5);  // loops link multiples of 5
+    };
+    for (int t = 0; t < n; ++t) {
+      step(full, t);
+      if (t == 77 || t == 160) {
+        std::ostringstream os;
+        BinaryWriter w(&os);
+        run->Save(w);
+        run = std::make_unique<OnlinePoseGraph>(options);
+        BinaryReader r(os.str(), "graph.bin");
+        run->Load(r);
+        EXPECT_TRUE(r.at_end());
+      }
+      step(*run, t);
+      if (!background) {
+        ASSERT_EQ(run->Estimate(t).ToMatrix(), full.Estimate(t).ToMatrix()) << "update " << t;
+        ASSERT_EQ(run->num_factors(), full.num_factors()) << "update " << t;
+      }
+    }
+    full.Finalize();
+    run->Finalize();
+    EXPECT_EQ(run->estimates().size(), full.estimates().size());
+    EXPECT_LT(run->estimates().size(), static_cast<size_t>(n) / 2);
+    if (!background) {
+      EXPECT_EQ(run->Cost(), full.Cost());
+      for (int t = 0; t < n; ++t) {
+        ASSERT_EQ(run->Estimate(t).ToMatrix(), full.Estimate(t).ToMatrix()) << "final " << t;
+      }
+    } else {
+      // When a solve lands decides the offsets retired nodes keep (in any two runs): the same
+      // accuracy, not the same bits.
+      EXPECT_NEAR(run->Cost(), full.Cost(), 0.1 * full.Cost());
+      double error = 0.0, full_error = 0.0;
+      for (int t = 0; t < n; ++t) {
+        error += (run->Estimate(t).translation() - s.truth[static_cast<size_t>(t)].translation()).norm() / n;
+        full_error += (full.Estimate(t).translation() - s.truth[static_cast<size_t>(t)].translation()).norm() / n;
+      }
+      EXPECT_LT(error, 1.2 * full_error + 0.01);
+    }
+  }
+}
+
+TEST(OnlinePoseGraph, LoadRefusesAShortFile) {
+  const Stream s = MakeStream(40, 3);
+  OnlinePoseGraphOptions options;
+  options.background = false;
+  OnlinePoseGraph g(options);
+  for (int t = 0; t < 40; ++t) g.Update(t, s.truth[static_cast<size_t>(t)], s.factors[static_cast<size_t>(t)]);
+  std::ostringstream os;
+  BinaryWriter w(&os);
+  g.Save(w);
+  OnlinePoseGraph other(options);
+  BinaryReader r(os.str().substr(0, os.str().size() - 9), "short.bin");
+  try {
+    other.Load(r);
+    ADD_FAILURE() << "a cut file loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("short.bin: truncated"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

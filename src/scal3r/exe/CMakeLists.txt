@@ -57,6 +57,11 @@ scal3r_add_cli_test(run_kill_test scal3r::io)
 if(SCAL3R_BUILD_TESTS)
   target_compile_definitions(scal3r_exe_run_kill_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# --checkpoint-every / --resume: killed and interrupted runs resume to the uninterrupted outputs.
+scal3r_add_cli_test(run_resume_test scal3r::util)
+if(SCAL3R_BUILD_TESTS)
+  target_compile_definitions(scal3r_exe_run_resume_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()
 # `run` on a live input: an HTTP MJPEG stream on loopback (drops, SIGTERM, bad streams).
 scal3r_add_cli_test(run_live_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen PkgConfig::HTTPLIB)
 if(SCAL3R_BUILD_TESTS)

@@ -102,6 +102,13 @@ int RunRun(int argc, char** argv) {
   bool sync_global = false;
   app.add_flag("--sync-global-solves", sync_global, "Run the pose graph's global solves inside the update instead of "
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");
+  app.add_option("--checkpoint-every", o.checkpoint_every, "Write the complete run state to OUT/checkpoint.bin every N "
+                 "input frames (atomically; also on Ctrl-C / SIGTERM and when a live input ends; removed when the "
+                 "input is done). 0: never")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_flag("--resume", o.resume, "Continue the run in OUT from OUT/checkpoint.bin (the same command line plus "
+               "--resume): the same outputs as an uninterrupted run, bit for bit on CPU with the same --threads and "
+               "--sync-global-solves");
   app.add_flag("--report", o.report, "Also write OUT/report.html (plots and a 3-D viewer; scored against the ground "
                "truth of a synth: input)");
   app.add_option("--precision", o.precision, "Backbone compute precision: fp32, bf16 (CPU with AVX-512 bf16: about 4x "
@@ -188,6 +195,10 @@ int RunRun(int argc, char** argv) {
                   o.frames.drop_frames.c_str());
     }
     if (s.interrupted) std::printf("  interrupted: the outputs cover the %lld frames done\n", static_cast<long long>(s.frames));
+    if (s.checkpoints > 0 && (s.interrupted || std::filesystem::exists(o.out / "checkpoint.bin"))) {
+      std::printf("  checkpoint: %s (go on with the same command line and --resume)\n",
+                  (o.out / "checkpoint.bin").string().c_str());
+    }
     return kExitSuccess;
   });
 }

@@ -26,6 +26,12 @@ class SO3d {
   // From a rotation matrix. The matrix is re-orthonormalised (SVD) first, so slightly
   // non-orthonormal input (e.g. six-digit text files) gives the nearest rotation.
   static SO3d FromMatrix(const Eigen::Matrix3d& rotation);
+  // This exact quaternion, not normalised again (a checkpoint restoring a rotation bit for bit).
+  static SO3d FromUnitQuaternionExactly(const Eigen::Quaterniond& unit_quaternion) {
+    SO3d r;
+    r.quaternion_ = unit_quaternion;
+    return r;
+  }
 
   const Eigen::Quaterniond& quaternion() const { return quaternion_; }
   Eigen::Matrix3d matrix() const { return quaternion_.toRotationMatrix(); }

@@ -47,6 +47,11 @@ class FolderSource : public FrameSource {
     return frame;
   }
   int64_t size_hint() const override { return static_cast<int64_t>(files_.size()); }
+  int64_t Skip(int64_t n) override {
+    const size_t skipped = std::min(files_.size() - next_, static_cast<size_t>(std::max<int64_t>(n, 0)));
+    next_ += skipped;
+    return static_cast<int64_t>(skipped);
+  }
 
  private:
   std::vector<std::pair<std::filesystem::path, int64_t>> files_;
@@ -79,6 +84,16 @@ class VideoSource : public FrameSource {
     }
   }
   int64_t size_hint() const override { return hint_; }
+  int64_t Skip(int64_t n) override {
+    int64_t skipped = 0;
+    while (skipped < n && (options_.max_frames == 0 || returned_ < options_.max_frames)) {
+      if (!capture_.grab()) break;  // decoded, not converted
+      if (position_++ % options_.frame_interval != 0) continue;
+      ++returned_;
+      ++skipped;
+    }
+    return skipped;
+  }
 
  private:
   FrameSourceOptions options_;
@@ -88,6 +103,12 @@ class VideoSource : public FrameSource {
 };
 
 }  // namespace
+
+int64_t FrameSource::Skip(int64_t n) {
+  int64_t skipped = 0;
+  while (skipped < n && Next()) ++skipped;
+  return skipped;
+}
 
 bool FrameSourceOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(frame_interval, 1);

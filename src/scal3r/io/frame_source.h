@@ -64,6 +64,10 @@ class FrameSource {
   // Number of frames that will be returned, when known (folders), else 0.
   virtual int64_t size_hint() const = 0;
   virtual FrameSourceStats stats() const { return {}; }
+  // Passes over the next `n` frames without returning them (a resumed run skips the frames it has
+  // done); returns how many there were (fewer at the end). Folders and rendered sequences skip
+  // without reading, videos without converting; a live input skips nothing (its frames are new).
+  virtual int64_t Skip(int64_t n);
 };
 
 }  // namespace scal3r

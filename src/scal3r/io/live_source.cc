@@ -167,6 +167,7 @@ class LiveSource : public FrameSource {
   }
 
   int64_t size_hint() const override { return 0; }
+  int64_t Skip(int64_t) override { return 0; }  // the frames are new
 
   FrameSourceStats stats() const override {
     std::lock_guard<std::mutex> lock(state_->mutex);

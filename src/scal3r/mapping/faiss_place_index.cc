@@ -1,6 +1,8 @@
 #include <faiss/IndexFlat.h>
 #include <faiss/IndexIDMap.h>
+#include <faiss/impl/io.h>
 #include <faiss/index_factory.h>
+#include <faiss/index_io.h>
 
 #include "scal3r/mapping/place_index.h"
 #include "scal3r/util/logging.h"
@@ -18,6 +20,7 @@ class FaissPlaceIndex : public PlaceIndex {
       SCAL3R_THROW() << "cannot build a faiss index '" << options.description << "': " << e.what();
     }
     index_ = std::make_unique<faiss::IndexIDMap>(base_.get());
+    description_ = options.description;
   }
 
   void Add(keyframe_t keyframe_id, const Eigen::VectorXf& descriptor) override {
@@ -45,9 +48,48 @@ class FaissPlaceIndex : public PlaceIndex {
 
   int64_t size() const override { return index_->ntotal; }
 
+  void Save(BinaryWriter& w) const override {
+    faiss::VectorIOWriter bytes;
+    try {
+      faiss::write_index(index_.get(), &bytes);
+    } catch (const std::exception& e) {
+      SCAL3R_THROW() << "cannot serialise the faiss index: " << e.what();
+    }
+    w.Tag("place_index");
+    w.PutString(description_);
+    w.Put<int64_t>(dimension_);
+    w.PutVector(bytes.data);
+  }
+
+  void Load(BinaryReader& r) override {
+    r.Expect("place_index");
+    const std::string description = r.GetString();
+    const int64_t dimension = r.Get<int64_t>();
+    SCAL3R_THROW_CHECK(description == description_ && dimension == dimension_)
+        << r.name() << ": a place index '" << description << "' of dimension " << dimension << ", the options give '"
+        << description_ << "' of " << dimension_;
+    faiss::VectorIOReader bytes;
+    bytes.data = r.GetVector<uint8_t>();
+    faiss::Index* loaded = nullptr;
+    try {
+      loaded = faiss::read_index(&bytes);
+    } catch (const std::exception& e) {
+      SCAL3R_THROW() << r.name() << ": unreadable faiss index: " << e.what();
+    }
+    auto* map = dynamic_cast<faiss::IndexIDMap*>(loaded);
+    if (map == nullptr) {
+      delete loaded;
+      SCAL3R_THROW() << r.name() << ": the faiss index is no IndexIDMap";
+    }
+    map->own_fields = true;  // the loaded map owns its base index
+    index_.reset(map);
+    base_.reset();
+  }
+
  private:
   int64_t dimension_;
-  std::unique_ptr<faiss::Index> base_;
+  std::string description_;
+  std::unique_ptr<faiss::Index> base_;  // the index_factory's index (until Load: then index_ owns its own)
   std::unique_ptr<faiss::IndexIDMap> index_;
 };
 

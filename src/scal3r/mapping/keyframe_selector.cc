@@ -69,6 +69,41 @@ std::vector<frame_t> KeyframeSelector::stored_views() const {
   return views;
 }
 
+void KeyframeSelector::Save(BinaryWriter& w) const {
+  w.Tag("keyframe_selector");
+  w.Put<uint64_t>(stored_.size());
+  for (const auto& [view, stored] : stored_) {
+    w.Put(view);
+    w.Put<uint8_t>(stored.init);
+    w.Put<uint64_t>(stored.bins.size());
+    for (const std::vector<Eigen::Vector3d>& bin : stored.bins) {
+      w.Put<uint64_t>(bin.size());
+      for (const Eigen::Vector3d& p : bin) w.PutArray(p.data(), 3);
+    }
+  }
+}
+
+void KeyframeSelector::Load(BinaryReader& r) {
+  r.Expect("keyframe_selector");
+  stored_.clear();
+  const uint64_t views = r.GetCount(sizeof(frame_t) + 1 + sizeof(uint64_t));
+  const size_t num_bins = static_cast<size_t>(2 * options_.quadrant_divider * options_.quadrant_divider);
+  for (uint64_t i = 0; i < views; ++i) {
+    const frame_t view = r.Get<frame_t>();
+    StoredView& stored = stored_[view];
+    stored.init = r.Get<uint8_t>() != 0;
+    stored.bins.resize(r.GetCount(sizeof(uint64_t)));
+    SCAL3R_THROW_CHECK(stored.bins.size() == num_bins)
+        << r.name() << ": keyframe points in " << stored.bins.size() << " direction bins, the options give "
+        << num_bins;
+    for (std::vector<Eigen::Vector3d>& bin : stored.bins) {
+      bin.resize(r.GetCount(3 * sizeof(double)));
+      for (Eigen::Vector3d& p : bin) r.GetArray(p.data(), 3);
+    }
+  }
+  RebuildTrees();
+}
+
 void KeyframeSelector::RebuildTrees() {
   const int num_bins = 2 * options_.quadrant_divider * options_.quadrant_divider;
   trees_ = std::make_unique<BinTrees>(num_bins);

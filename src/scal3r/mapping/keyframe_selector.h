@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include "scal3r/geometry/rigid3.h"
+#include "scal3r/util/binary_archive.h"
 #include "scal3r/util/types.h"
 
 namespace scal3r {
@@ -53,6 +54,10 @@ class KeyframeSelector {
 
   // Views whose points are stored.
   std::vector<frame_t> stored_views() const;
+
+  // The stored points into a run checkpoint, and back (the trees are rebuilt as they were).
+  void Save(BinaryWriter& w) const;
+  void Load(BinaryReader& r);
 
  private:
   struct StoredView {

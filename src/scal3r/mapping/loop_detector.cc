@@ -58,4 +58,27 @@ std::vector<frame_t> LoopDetector::TakePendingReferences() {
   return pending;
 }
 
+void LoopDetector::Save(BinaryWriter& w) const {
+  w.Tag("loop_detector");
+  index_->Save(w);
+  w.Put<uint64_t>(accepted_.size());
+  for (const auto& [q, p] : accepted_) {
+    w.Put(q);
+    w.Put(p);
+  }
+  w.PutVector(pending_);
+}
+
+void LoopDetector::Load(BinaryReader& r) {
+  r.Expect("loop_detector");
+  index_->Load(r);
+  accepted_.clear();
+  const uint64_t n = r.GetCount(2 * sizeof(frame_t));
+  for (uint64_t i = 0; i < n; ++i) {
+    const frame_t q = r.Get<frame_t>();
+    accepted_.emplace_back(q, r.Get<frame_t>());
+  }
+  pending_ = r.GetVector<frame_t>();
+}
+
 }  // namespace scal3r

@@ -46,6 +46,9 @@ class LoopDetector {
   // taking them clears the list.
   std::vector<frame_t> TakePendingReferences();
   int64_t num_indexed() const { return index_->size(); }
+  // The index and the accepted pairs into a run checkpoint, and back.
+  void Save(BinaryWriter& w) const;
+  void Load(BinaryReader& r);
 
  private:
   LoopDetectorOptions options_;

@@ -1,6 +1,7 @@
 #include "scal3r/mapping/loop_detector.h"
 
 #include <random>
+#include <sstream>
 
 #include <gtest/gtest.h>
 
@@ -113,6 +114,46 @@ TEST(LoopDetector, OnlyArchivedKeyframesAreInjected) {
   ASSERT_EQ(found.size(), 1u);
   EXPECT_EQ(found[0].past_frame, 40);
   EXPECT_EQ(detector.TakePendingReferences(), (std::vector<frame_t>{40}));
+}
+
+// Save / Load (run checkpoints): the loaded index holds the same ids and vectors (the same matches,
+// the same similarities, bit for bit) and takes more; another dimension or description is refused.
+TEST(PlaceIndex, SavedAndLoadedGivesTheSameMatches) {
+  std::mt19937 rng(2);
+  for (const char* description : {"Flat", "HNSW8"}) {
+    SCOPED_TRACE(description);
+    PlaceIndexOptions options;
+    options.dimension = 32;
+    options.description = description;
+    auto index = PlaceIndex::Create(options);
+    for (int i = 0; i < 40; ++i) index->Add(500 + 3 * i, RandomUnit(rng, 32));
+    std::ostringstream os;
+    BinaryWriter w(&os);
+    index->Save(w);
+    auto loaded = PlaceIndex::Create(options);
+    BinaryReader r(os.str(), "index.bin");
+    loaded->Load(r);
+    EXPECT_TRUE(r.at_end());
+    ASSERT_EQ(loaded->size(), 40);
+    const Eigen::VectorXf extra = RandomUnit(rng, 32);
+    index->Add(9999, extra);
+    loaded->Add(9999, extra);
+    for (int q = 0; q < 10; ++q) {
+      const Eigen::VectorXf query = RandomUnit(rng, 32);
+      const std::vector<PlaceMatch> a = index->Query(query, 5), b = loaded->Query(query, 5);
+      ASSERT_EQ(a.size(), b.size());
+      for (size_t k = 0; k < a.size(); ++k) {
+        EXPECT_EQ(a[k].keyframe_id, b[k].keyframe_id);
+        EXPECT_EQ(a[k].similarity, b[k].similarity);
+      }
+    }
+    EXPECT_EQ(loaded->Query(extra, 1).at(0).keyframe_id, 9999);
+    PlaceIndexOptions other = options;
+    other.dimension = 16;
+    auto wrong = PlaceIndex::Create(other);
+    BinaryReader again(os.str(), "index.bin");
+    EXPECT_THROW(wrong->Load(again), Error);
+  }
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 
 #include <Eigen/Core>
 
+#include "scal3r/util/binary_archive.h"
 #include "scal3r/util/types.h"
 
 namespace scal3r {
@@ -35,6 +36,10 @@ class PlaceIndex {
   // The best `max_results` matches, highest similarity first (fewer when the index is smaller).
   virtual std::vector<PlaceMatch> Query(const Eigen::VectorXf& descriptor, int max_results) const = 0;
   virtual int64_t size() const = 0;
+  // The whole index (its vectors and ids, in the index's own serialisation) into a run checkpoint,
+  // and back into an index made with the same options (replacing what it holds).
+  virtual void Save(BinaryWriter& w) const = 0;
+  virtual void Load(BinaryReader& r) = 0;
 };
 
 }  // namespace scal3r

@@ -79,4 +79,20 @@ void ReferenceBuffer::Prune(const std::set<frame_t>& keyframes) {
   buffer_ = kept;
 }
 
+void ReferenceBuffer::Save(BinaryWriter& w) const {
+  w.Tag("reference_buffer");
+  w.PutVector(buffer_);
+  w.PutSet(archive_);
+  w.PutVector(pending_loops_);
+  w.PutVector(injected_);
+}
+
+void ReferenceBuffer::Load(BinaryReader& r) {
+  r.Expect("reference_buffer");
+  buffer_ = r.GetVector<frame_t>();
+  archive_ = r.GetSet<frame_t>();
+  pending_loops_ = r.GetVector<frame_t>();
+  injected_ = r.GetVector<frame_t>();
+}
+
 }  // namespace scal3r

@@ -7,6 +7,7 @@
 #include <set>
 #include <vector>
 
+#include "scal3r/util/binary_archive.h"
 #include "scal3r/util/types.h"
 
 namespace scal3r {
@@ -40,6 +41,10 @@ class ReferenceBuffer {
   void Reset() { buffer_.clear(); }
   // An accepted loop: the old keyframe becomes a reference of the next view.
   void AddLoopCandidate(frame_t past) { pending_loops_.push_back(past); }
+
+  // The buffer, archive and pending loop entries into a run checkpoint, and back.
+  void Save(BinaryWriter& w) const;
+  void Load(BinaryReader& r);
 
   const std::vector<frame_t>& indices() const { return buffer_; }
   bool InArchive(frame_t view) const { return archive_.count(view) > 0; }

@@ -8,6 +8,19 @@ namespace nn {
 Cut3rBackbone::Cut3rBackbone(Cut3rModel model, const Cut3rStreamOptions& options)
     : model_(model), stream_(model, options) {}
 
+void Backbone::SaveState(BinaryWriter&) const {
+  SCAL3R_THROW() << "the " << name() << " backbone cannot be saved into a run checkpoint";
+}
+
+void Backbone::LoadState(BinaryReader&) {
+  SCAL3R_THROW() << "the " << name() << " backbone cannot be restored from a run checkpoint";
+}
+
+void Cut3rBackbone::SaveState(BinaryWriter& w) const { stream_.Save(w); }
+void Cut3rBackbone::LoadState(BinaryReader& r) { stream_.Load(r); }
+void Stream3rBackbone::SaveState(BinaryWriter& w) const { stream_.Save(w); }
+void Stream3rBackbone::LoadState(BinaryReader& r) { stream_.Load(r); }
+
 void Cut3rBackbone::set_precision(Precision precision) {
   CheckPrecision(precision, model_->pose_token.device());
   precision_ = precision;

@@ -15,6 +15,7 @@
 #include "scal3r/nn/cut3r_stream.h"
 #include "scal3r/nn/precision.h"
 #include "scal3r/nn/stream3r_stream.h"
+#include "scal3r/util/binary_archive.h"
 
 namespace scal3r {
 namespace nn {
@@ -51,6 +52,11 @@ class Backbone {
   // The compute precision of Step (its outputs stay float32). Throws scal3r::Error where the
   // backbone does not support it (STream3R: fp32 only so far).
   virtual void set_precision(Precision precision) = 0;
+  // The stream's memory (CUT3R state + pose memory + step count; STream3R KV caches) into a run
+  // checkpoint between frames (nothing pending), and back into a backbone of the same model.
+  // Default: throws (a backbone that cannot be checkpointed).
+  virtual void SaveState(BinaryWriter& w) const;
+  virtual void LoadState(BinaryReader& r);
 };
 
 class Cut3rBackbone : public Backbone {
@@ -65,6 +71,8 @@ class Cut3rBackbone : public Backbone {
   void Discard() override { stream_.Discard(); }
   void Reset() override { stream_.Reset(); }
   void set_precision(Precision precision) override;
+  void SaveState(BinaryWriter& w) const override;
+  void LoadState(BinaryReader& r) override;
   const Cut3rFrameOutput& last() const { return last_; }
 
  private:
@@ -86,6 +94,8 @@ class Stream3rBackbone : public Backbone {
   void Discard() override { stream_.Discard(); }
   void Reset() override { stream_.Reset(); }
   void set_precision(Precision precision) override;
+  void SaveState(BinaryWriter& w) const override;
+  void LoadState(BinaryReader& r) override;
   const Stream3rFrameOutput& last() const { return last_; }
   const Stream3rStream& stream() const { return stream_; }
 

@@ -1,5 +1,6 @@
 #include "scal3r/nn/cut3r_stream.h"
 
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
 
 namespace scal3r {
@@ -75,6 +76,36 @@ void Cut3rStream::Restore(const Snapshot& snapshot) {
   memory_ = snapshot.memory;
   num_steps_ = snapshot.num_steps;
   Discard();
+}
+
+void Cut3rStream::Save(BinaryWriter& w) const {
+  SCAL3R_THROW_CHECK(!pending_state_.defined()) << "Cut3rStream::Save with a step neither committed nor discarded";
+  w.Tag("cut3r_stream");
+  w.Put<int64_t>(num_steps_);
+  // The state is the initial one after a reset: saved as that (no copy), restored as the same tensor.
+  const bool initial = state_.is_same(init_state_) && memory_.is_same(init_memory_);
+  w.Put<uint8_t>(initial);
+  if (initial) return;
+  PutTensor(w, state_);
+  PutTensor(w, memory_);
+}
+
+void Cut3rStream::Load(BinaryReader& r) {
+  r.Expect("cut3r_stream");
+  const torch::Device device = init_state_.device();
+  Snapshot s;
+  s.num_steps = r.Get<int64_t>();
+  if (r.Get<uint8_t>() != 0) {
+    s.state = init_state_;
+    s.memory = init_memory_;
+  } else {
+    s.state = GetTensor(r, device);
+    s.memory = GetTensor(r, device);
+    SCAL3R_THROW_CHECK(s.state.sizes() == init_state_.sizes() && s.memory.sizes() == init_memory_.sizes())
+        << r.name() << ": a CUT3R state " << s.state.sizes() << " and memory " << s.memory.sizes()
+        << ", the model's are " << init_state_.sizes() << " and " << init_memory_.sizes() << " (another model?)";
+  }
+  Restore(s);
 }
 
 }  // namespace nn

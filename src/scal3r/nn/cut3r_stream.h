@@ -11,6 +11,7 @@
 
 #include "scal3r/nn/cut3r_model.h"
 #include "scal3r/nn/state_update.h"
+#include "scal3r/util/binary_archive.h"
 
 namespace scal3r {
 namespace nn {
@@ -46,6 +47,9 @@ class Cut3rStream {
   };
   Snapshot Save() const { return {state_, memory_, num_steps_}; }
   void Restore(const Snapshot& snapshot);
+  // The snapshot into a run checkpoint (between frames), and back.
+  void Save(BinaryWriter& w) const;
+  void Load(BinaryReader& r);
 
   const torch::Tensor& state() const { return state_; }          // [B, S, D]
   const torch::Tensor& memory() const { return memory_; }        // [B, M, 2D]

@@ -10,6 +10,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/nn/stream3r_model.h"
+#include "scal3r/util/binary_archive.h"
 
 namespace scal3r {
 namespace nn {
@@ -36,6 +37,10 @@ class Stream3rStream {
   const Stream3rCache& cache() const { return cache_; }
   void Restore(const Stream3rCache& cache) { cache_ = cache; }
   int64_t num_steps() const { return num_steps_; }
+  // The caches and counters into a run checkpoint (between frames), and back: each cache buffer
+  // with its spare capacity, so that the attention reads the same layout.
+  void Save(BinaryWriter& w) const;
+  void Load(BinaryReader& r);
 
  private:
   Stream3rModel model_;

@@ -76,5 +76,33 @@ int64_t CountParameters(const torch::nn::Module& module) {
   return n;
 }
 
+void PutTensor(BinaryWriter& w, const torch::Tensor& tensor) {
+  w.Put<uint8_t>(tensor.defined());
+  if (!tensor.defined()) return;
+  const torch::Tensor t = tensor.cpu();
+  w.Put<int32_t>(static_cast<int32_t>(t.scalar_type()));
+  w.PutVector(t.sizes().vec());
+  w.PutVector(t.strides().vec());
+  const torch::Tensor c = t.contiguous();
+  w.PutBytes(c.data_ptr(), c.nbytes());
+}
+
+torch::Tensor GetTensor(BinaryReader& r, const torch::Device& device) {
+  if (r.Get<uint8_t>() == 0) return torch::Tensor();
+  const int32_t type = r.Get<int32_t>();
+  SCAL3R_THROW_CHECK(type >= 0 && type < static_cast<int32_t>(torch::ScalarType::NumOptions))
+      << r.name() << ": unknown tensor dtype " << type;
+  const torch::ScalarType dtype = static_cast<torch::ScalarType>(type);
+  const std::vector<int64_t> sizes = r.GetVector<int64_t>();
+  const std::vector<int64_t> strides = r.GetVector<int64_t>();
+  SCAL3R_THROW_CHECK(sizes.size() == strides.size()) << r.name() << ": tensor with " << sizes.size() << " sizes and "
+                                                     << strides.size() << " strides";
+  torch::Tensor c = torch::empty(sizes, torch::TensorOptions().dtype(dtype));
+  r.GetBytes(c.data_ptr(), c.nbytes());
+  torch::Tensor t = torch::empty_strided(sizes, strides, torch::TensorOptions().dtype(dtype).device(device));
+  t.copy_(c);
+  return t;
+}
+
 }  // namespace nn
 }  // namespace scal3r

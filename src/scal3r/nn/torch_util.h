@@ -8,6 +8,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/io/tensor_view.h"
+#include "scal3r/util/binary_archive.h"
 
 namespace scal3r {
 namespace nn {
@@ -25,6 +26,12 @@ TensorView ViewOfTensor(const torch::Tensor& tensor);
 
 // Every tensor of a checkpoint file (see io/checkpoint.h), by key, as CPU tensors.
 std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& path);
+
+// A tensor in a run checkpoint (util/binary_archive.h): dtype, sizes, strides and values, exactly;
+// undefined tensors too. GetTensor restores the same strides (a layout some kernels read
+// differently) on `device`.
+void PutTensor(BinaryWriter& w, const torch::Tensor& tensor);
+torch::Tensor GetTensor(BinaryReader& r, const torch::Device& device);
 
 // Parameters of a module, each tensor once (weights two heads share count once).
 int64_t CountParameters(const torch::nn::Module& module);

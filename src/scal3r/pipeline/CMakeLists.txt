@@ -30,3 +30,8 @@ if(TARGET scal3r_pipeline_non_finite_test)
   target_precompile_headers(scal3r_pipeline_non_finite_test REUSE_FROM scal3r_nn)
   target_compile_definitions(scal3r_pipeline_non_finite_test PRIVATE SCAL3R_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# Saved between views and loaded into a fresh pipeline: the same results bit for bit (fixtures).
+scal3r_add_test(MODULE pipeline NAME pipeline_checkpoint_test SRCS pipeline_checkpoint_test.cc DEPS scal3r::pipeline)
+if(TARGET scal3r_pipeline_pipeline_checkpoint_test)
+  target_precompile_headers(scal3r_pipeline_pipeline_checkpoint_test REUSE_FROM scal3r_nn)
+endif()

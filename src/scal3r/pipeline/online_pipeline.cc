@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <limits>
 
+#include "scal3r/geometry/geometry_archive.h"
 #include "scal3r/geometry/rotation.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
 
@@ -269,6 +271,65 @@ void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
     buffer_.Reset();
   }
   ForgetUnreachable(t);
+}
+
+void OnlinePipeline::SaveState(BinaryWriter& w) const {
+  w.Tag("online_pipeline");
+  w.Put<uint8_t>(gate_);
+  w.Put<int64_t>(next_view_);
+  w.Put<uint8_t>(loop_detector_ != nullptr);
+  w.Put<uint8_t>(graph_ != nullptr);
+  backbone_->SaveState(w);
+  buffer_.Save(w);
+  selector_.Save(w);
+  if (loop_detector_) loop_detector_->Save(w);
+  if (graph_) graph_->Save(w);
+  w.Tag("online_pipeline_views");
+  w.Put<uint64_t>(tokens_.size());
+  for (const auto& [v, token] : tokens_) {
+    w.Put(v);
+    nn::PutTensor(w, token);
+  }
+  PutRigidMap(w, chain_);
+  PutRigidMap(w, pgo_history_);
+  PutRigidVector(w, online_);
+  w.PutSet(keyframes_);
+  w.PutVector(last_pruned_);
+  w.PutVector(maybe_held_);
+  w.PutSet(to_retire_);
+}
+
+void OnlinePipeline::LoadState(BinaryReader& r, const torch::Device& device) {
+  SCAL3R_THROW_CHECK(next_view_ == 0) << "OnlinePipeline::LoadState after " << next_view_ << " views";
+  r.Expect("online_pipeline");
+  const bool gate = r.Get<uint8_t>() != 0;
+  next_view_ = r.Get<int64_t>();
+  const bool loops = r.Get<uint8_t>() != 0, pgo = r.Get<uint8_t>() != 0;
+  SCAL3R_THROW_CHECK(gate == gate_ && loops == (loop_detector_ != nullptr) && pgo == (graph_ != nullptr))
+      << r.name() << ": the checkpoint's pipeline ran with keyframe gate " << gate << ", loop closure " << loops
+      << ", pose graph " << pgo << "; these options give " << gate_ << ", " << (loop_detector_ != nullptr) << ", "
+      << (graph_ != nullptr);
+  backbone_->LoadState(r);
+  buffer_.Load(r);
+  selector_.Load(r);
+  if (loop_detector_) loop_detector_->Load(r);
+  if (graph_) graph_->Load(r);
+  r.Expect("online_pipeline_views");
+  tokens_.clear();
+  const uint64_t tokens = r.GetCount(sizeof(frame_t) + 1);
+  for (uint64_t i = 0; i < tokens; ++i) {
+    const frame_t v = r.Get<frame_t>();
+    tokens_[v] = nn::GetTensor(r, device);
+  }
+  chain_ = GetRigidMap<frame_t>(r);
+  pgo_history_ = GetRigidMap<frame_t>(r);
+  online_ = GetRigidVector(r);
+  keyframes_ = r.GetSet<frame_t>();
+  last_pruned_ = r.GetVector<frame_t>();
+  maybe_held_ = r.GetVector<frame_t>();
+  to_retire_ = r.GetSet<frame_t>();
+  SCAL3R_THROW_CHECK(static_cast<int64_t>(online_.size()) == next_view_)
+      << r.name() << ": " << online_.size() << " online poses for " << next_view_ << " views";
 }
 
 std::vector<Rigid3d> OnlinePipeline::Finalize() {

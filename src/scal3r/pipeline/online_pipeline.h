@@ -107,7 +107,19 @@ class OnlinePipeline {
   // global solves and loop closures go on refining) or the online poses without PGO.
   std::vector<Rigid3d> CurrentPoses() const;
 
+  // Everything the next views read (the backbone's memory, the buffer and archive, camera tokens,
+  // histories, keyframe points, the loop index, the pose graph) into a run checkpoint between
+  // views, and back into a pipeline built with the same backbone, options and expected_views
+  // that has processed no view (tokens go to `device`). The views after Load then give the results
+  // an uninterrupted pipeline gives, bit for bit on CPU with the same thread count and
+  // synchronous global solves (pgo.background false; a background solve lands at a moment the
+  // wall clock decides, in an uninterrupted run too).
+  void SaveState(BinaryWriter& w) const;
+  void LoadState(BinaryReader& r, const torch::Device& device);
+
   const std::set<frame_t>& keyframes() const { return keyframes_; }
+  // The online estimate of every view when it was processed (ViewResult::world_from_cam).
+  const std::vector<Rigid3d>& online_poses() const { return online_; }
   int64_t num_views() const { return next_view_; }
   // Views whose camera token is held (OnlinePipelineOptions::keep_all_state).
   size_t held_tokens() const { return tokens_.size(); }

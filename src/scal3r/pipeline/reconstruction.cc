@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "scal3r/geometry/geometry_archive.h"
 #include "scal3r/io/camera_intrinsics.h"
 #include "scal3r/io/model_metadata.h"
 #include "scal3r/io/npy.h"
@@ -39,38 +40,96 @@ struct KeyframePoints {
   std::vector<Eigen::Vector2f> pixels;  // where each was seen, in the original frame (OpenCV pixels)
 };
 
+// A spool file in the run folder: written as the run goes, read back once at the end, removed
+// with its owner unless kept (a checkpoint of an unfinished run refers to it). Inactive (the data
+// is held in memory instead) it touches no file.
+class SpoolFile {
+ public:
+  // resume: an earlier process's spool, which Resume() reopens; kept whatever happens.
+  SpoolFile(std::filesystem::path path, std::ios::openmode mode, bool active, bool resume)
+      : path_(std::move(path)), mode_(mode), active_(active), keep_(resume) {
+    if (resume) return;
+    std::filesystem::remove(path_);
+    if (!active_) return;
+    out_.open(path_, mode_ | std::ios::trunc);
+    SCAL3R_THROW_CHECK(out_.good()) << path_.string() << ": cannot write";
+  }
+  ~SpoolFile() {
+    out_.close();
+    std::error_code ignored;
+    if (!keep_) std::filesystem::remove(path_, ignored);
+  }
+  bool active() const { return active_; }
+  const std::filesystem::path& path() const { return path_; }
+  std::ofstream& out() { return out_; }
+  void CheckWritten() { SCAL3R_THROW_CHECK(out_.good()) << path_.string() << ": cannot write (disk full?)"; }
+  void Keep(bool keep) { keep_ = keep; }
+  // Flushed; its length, for a checkpoint.
+  uint64_t Flush() {
+    SCAL3R_THROW_CHECK(active_) << path_.string() << ": a run checkpoint needs the data spooled, not held";
+    out_.flush();
+    CheckWritten();
+    return static_cast<uint64_t>(out_.tellp());
+  }
+  // An interrupted run's spool, cut back to the `bytes` its checkpoint counted (what a later, lost
+  // part of the run wrote goes) and opened for appending. Throws when it is missing or shorter
+  // (the run folder is not the checkpoint's).
+  void Resume(uint64_t bytes) {
+    std::error_code error;
+    const uintmax_t size = std::filesystem::file_size(path_, error);
+    SCAL3R_THROW_CHECK(!error && size >= bytes)
+        << path_.string() << ": " << (error ? "missing" : std::to_string(size) + " bytes")
+        << ", the checkpoint counts " << bytes << " (the run folder was changed after the checkpoint?)";
+    std::filesystem::resize_file(path_, bytes);
+    out_.open(path_, mode_ | std::ios::app | std::ios::ate);  // ate: tellp() counts from the end
+    SCAL3R_THROW_CHECK(out_.good()) << path_.string() << ": cannot write";
+  }
+  // Closes the writer (after the last write) for reading the file back.
+  void CloseForReading() { out_.close(); }
+
+ private:
+  std::filesystem::path path_;
+  std::ios::openmode mode_;
+  bool active_;
+  bool keep_;
+  std::ofstream out_;
+};
+
 // The keyframes' points for points.ply, in the order they came: spooled to a file in the run
 // folder and read back once at the end, so that memory stays flat over a long run; or held
 // (keep_all_state: the earlier behaviour, for comparison).
 class KeyframeCloudStore {
  public:
-  KeyframeCloudStore(std::filesystem::path spool, bool in_memory) : spool_(std::move(spool)), in_memory_(in_memory) {
-    std::filesystem::remove(spool_);
-    if (!in_memory_) {
-      out_.open(spool_, std::ios::binary | std::ios::trunc);
-      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write";
-    }
+  KeyframeCloudStore(std::filesystem::path spool, bool in_memory, bool resume)
+      : spool_(std::move(spool), std::ios::binary, !in_memory, resume) {}
+  void Keep(bool keep) { spool_.Keep(keep); }
+  // The counts and the spool's length into a run checkpoint (spooling only); Load resumes there.
+  void Save(BinaryWriter& w) {
+    const uint64_t bytes = spool_.Flush();
+    w.Put<int64_t>(points_);
+    w.Put<uint8_t>(sources_);
+    w.Put<uint64_t>(bytes);
   }
-  ~KeyframeCloudStore() {
-    out_.close();
-    std::error_code ignored;
-    std::filesystem::remove(spool_, ignored);
+  void Load(BinaryReader& r) {
+    points_ = r.Get<int64_t>();
+    sources_ = r.Get<uint8_t>() != 0;
+    spool_.Resume(r.Get<uint64_t>());
   }
 
   // The keyframe as stored, valid until the next Add.
   const KeyframePoints& Add(KeyframePoints kp) {
     points_ += static_cast<int64_t>(kp.points.size());
     if (kp.row >= 0 && !kp.points.empty()) sources_ = true;
-    if (in_memory_) {
+    if (!spool_.active()) {
       held_.push_back(std::move(kp));
       return held_.back();
     }
     const int64_t header[3] = {kp.view, kp.row, static_cast<int64_t>(kp.points.size())};
-    out_.write(reinterpret_cast<const char*>(header), sizeof(header));
+    spool_.out().write(reinterpret_cast<const char*>(header), sizeof(header));
     Write(kp.points);
     Write(kp.colors);
     Write(kp.pixels);
-    SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write (disk full?)";
+    spool_.CheckWritten();
     last_ = std::move(kp);
     return last_;
   }
@@ -80,13 +139,13 @@ class KeyframeCloudStore {
   // Every keyframe in order, one at a time: Rewind() after the last Add, then Next() until false.
   void Rewind() {
     next_ = 0;
-    if (in_memory_) return;
-    out_.close();
-    in_.open(spool_, std::ios::binary);
-    SCAL3R_THROW_CHECK(in_.good()) << spool_.string() << ": cannot read the spooled points back";
+    if (!spool_.active()) return;
+    spool_.CloseForReading();
+    in_.open(spool_.path(), std::ios::binary);
+    SCAL3R_THROW_CHECK(in_.good()) << spool_.path().string() << ": cannot read the spooled points back";
   }
   bool Next(KeyframePoints* kp) {
-    if (in_memory_) {
+    if (!spool_.active()) {
       if (next_ >= held_.size()) return false;
       *kp = held_[next_++];
       return true;
@@ -98,14 +157,14 @@ class KeyframeCloudStore {
     Read(in_, header[2], &kp->points);
     Read(in_, header[2], &kp->colors);
     Read(in_, header[2], &kp->pixels);
-    SCAL3R_THROW_CHECK(in_.good()) << spool_.string() << ": truncated";
+    SCAL3R_THROW_CHECK(in_.good()) << spool_.path().string() << ": truncated";
     return true;
   }
 
  private:
   template <typename T>
   void Write(const std::vector<T>& v) {
-    out_.write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * sizeof(T)));
+    spool_.out().write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * sizeof(T)));
   }
   template <typename T>
   static void Read(std::istream& in, int64_t n, std::vector<T>* v) {
@@ -113,9 +172,7 @@ class KeyframeCloudStore {
     in.read(reinterpret_cast<char*>(v->data()), static_cast<std::streamsize>(v->size() * sizeof(T)));
   }
 
-  std::filesystem::path spool_;
-  bool in_memory_;
-  std::ofstream out_;
+  SpoolFile spool_;
   std::ifstream in_;
   std::vector<KeyframePoints> held_;
   size_t next_ = 0;
@@ -128,24 +185,25 @@ class KeyframeCloudStore {
 // (keep_all_state).
 class FrameRecordStore {
  public:
-  FrameRecordStore(std::filesystem::path spool, bool in_memory) : spool_(std::move(spool)), in_memory_(in_memory) {
-    std::filesystem::remove(spool_);
-    if (!in_memory_) {
-      out_.open(spool_, std::ios::trunc);
-      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write";
-    }
+  FrameRecordStore(std::filesystem::path spool, bool in_memory, bool resume)
+      : spool_(std::move(spool), std::ios::openmode(), !in_memory, resume) {}
+  void Keep(bool keep) { spool_.Keep(keep); }
+  // As KeyframeCloudStore's.
+  void Save(BinaryWriter& w) {
+    const uint64_t bytes = spool_.Flush();
+    w.Put<int64_t>(count_);
+    w.Put<uint64_t>(bytes);
   }
-  ~FrameRecordStore() {
-    out_.close();
-    std::error_code ignored;
-    std::filesystem::remove(spool_, ignored);
+  void Load(BinaryReader& r) {
+    count_ = r.Get<int64_t>();
+    spool_.Resume(r.Get<uint64_t>());
   }
   void Add(nlohmann::ordered_json record) {
-    if (in_memory_) {
+    if (!spool_.active()) {
       held_.push_back(std::move(record));
     } else {
-      out_ << record.dump() << "\n";
-      SCAL3R_THROW_CHECK(out_.good()) << spool_.string() << ": cannot write (disk full?)";
+      spool_.out() << record.dump() << "\n";
+      spool_.CheckWritten();
     }
     ++count_;
   }
@@ -159,26 +217,24 @@ class FrameRecordStore {
       first = false;
     };
     int64_t written = 0;
-    if (in_memory_) {
+    if (!spool_.active()) {
       for (const nlohmann::ordered_json& r : held_) {
         line(r.dump());
         ++written;
       }
     } else {
-      out_.close();
-      std::ifstream in(spool_);
-      SCAL3R_THROW_CHECK(in.good()) << spool_.string() << ": cannot read the spooled records back";
+      spool_.CloseForReading();
+      std::ifstream in(spool_.path());
+      SCAL3R_THROW_CHECK(in.good()) << spool_.path().string() << ": cannot read the spooled records back";
       for (std::string record; std::getline(in, record); ++written) line(record);
     }
-    SCAL3R_THROW_CHECK(written == count_) << spool_.string() << ": " << written << " of " << count_
+    SCAL3R_THROW_CHECK(written == count_) << spool_.path().string() << ": " << written << " of " << count_
                                           << " per-frame records read back";
     os << (first ? "]" : "\n  ]");
   }
 
  private:
-  std::filesystem::path spool_;
-  bool in_memory_;
-  std::ofstream out_;
+  SpoolFile spool_;
   std::vector<nlohmann::ordered_json> held_;
   int64_t count_ = 0;
 };
@@ -294,6 +350,7 @@ bool ReconstructionOptions::Check() const {
   SCAL3R_CHECK_OPTION_GE(cache_window, 0);
   SCAL3R_CHECK_OPTION_GE(serve_port, -1);
   SCAL3R_CHECK_OPTION_LE(serve_port, 65535);
+  SCAL3R_CHECK_OPTION_GE(checkpoint_every, 0);
   return frames.Check() && pipeline.Check() && state_update.Check();
 }
 
@@ -416,6 +473,22 @@ class FramePreprocessor {
   int width() const { return width_; }
   int height() const { return height_; }
 
+  // What the frames so far fixed (the size, numeric names) into a run checkpoint, and back.
+  void Save(BinaryWriter& w) const {
+    w.Tag("preprocessor");
+    w.Put<int32_t>(width_);
+    w.Put<int32_t>(height_);
+    w.PutString(first_name_);
+    w.Put<uint8_t>(stamps_from_names_);
+  }
+  void Load(BinaryReader& r) {
+    r.Expect("preprocessor");
+    width_ = r.Get<int32_t>();
+    height_ = r.Get<int32_t>();
+    first_name_ = r.GetString();
+    stamps_from_names_ = r.Get<uint8_t>() != 0;
+  }
+
  private:
   bool stream3r_;
   int size_;
@@ -432,10 +505,13 @@ class FramePreprocessor {
 // replaces everything atomically by the final versions and writes run.json.
 class RunOutputWriter {
  public:
+  // With checkpoints (o.checkpoint_every > 0 or o.resume) the keyframe points and per-frame records
+  // are spooled whatever keep_all_state says. o.resume: the folder is an interrupted run's, which
+  // Load restores; nothing in it is touched before.
   RunOutputWriter(const ReconstructionOptions& o, const std::string& intrinsics_source)
       : o_(CreateOutputFolder(o)),
-        clouds_(o.out / ".points.spool", o.pipeline.keep_all_state),
-        records_(o.out / ".frames.spool", o.pipeline.keep_all_state) {
+        clouds_(o.out / ".points.spool", HoldInMemory(o), o.resume),
+        records_(o.out / ".frames.spool", HoldInMemory(o), o.resume) {
     cameras_.source = intrinsics_source;
     if (!o.calib.empty()) {
       cameras_.calibration = ReadCameraCalibration(o.calib);
@@ -443,11 +519,87 @@ class RunOutputWriter {
     }
     save_frames_ = !o.exports.empty() && (!o.input_files.empty() || !std::filesystem::is_directory(o.input));
     if (save_frames_) std::filesystem::create_directories(o.out / "frames");
+    if (o.resume) return;
+    // A checkpoint of an earlier run here refers to spools this run replaces.
+    std::filesystem::remove(o.out / "checkpoint.bin");
     // trajectory.tum appears with its first row (a TUM file without poses does not parse); an
     // earlier run's goes now, so that the folder never mixes two runs' trajectories.
     std::filesystem::remove(o.out / "trajectory.tum");
     partial_keyframes_.open(o.out / "keyframes.txt", std::ios::trunc);
     SCAL3R_THROW_CHECK(partial_keyframes_.good()) << o.out.string() << ": cannot write the outputs";
+  }
+
+  // Everything the final outputs need from the views so far into a run checkpoint (the spools
+  // by their length), and back: Load also rewrites the growing trajectory.tum and keyframes.txt
+  // as they were at the checkpoint (from the online poses and keyframes the pipeline restored).
+  void Save(BinaryWriter& w) {
+    w.Tag("run_outputs");
+    w.Put<uint64_t>(cameras_.frames.size());
+    for (const RunFrameCamera& c : cameras_.frames) {
+      w.Put(c.index);
+      w.PutString(c.name);
+      w.Put(c.timestamp);
+      w.Put<uint8_t>(c.keyframe);
+      w.Put<int32_t>(c.width);
+      w.Put<int32_t>(c.height);
+      for (const PinholeIntrinsics* k : {&c.network, &c.original}) {
+        const double values[4] = {k->fx, k->fy, k->cx, k->cy};
+        w.PutArray(values, 4);
+      }
+    }
+    w.Put<int64_t>(degenerate_focals_);
+    w.PutBoolVector(is_overlap_);
+    w.PutVector(frame_of_view_);
+    w.PutVector(stamp_of_view_);
+    w.PutString(dropped_.dump());
+    clouds_.Save(w);
+    records_.Save(w);
+  }
+  void Load(BinaryReader& r, const std::vector<Rigid3d>& online_poses, const std::set<frame_t>& keyframes) {
+    r.Expect("run_outputs");
+    cameras_.frames.resize(r.GetCount(sizeof(int64_t)));
+    for (RunFrameCamera& c : cameras_.frames) {
+      c.index = r.Get<int64_t>();
+      c.name = r.GetString();
+      c.timestamp = r.Get<double>();
+      c.keyframe = r.Get<uint8_t>() != 0;
+      c.width = r.Get<int32_t>();
+      c.height = r.Get<int32_t>();
+      for (PinholeIntrinsics* k : {&c.network, &c.original}) {
+        double values[4];
+        r.GetArray(values, 4);
+        *k = {values[0], values[1], values[2], values[3]};
+      }
+    }
+    degenerate_focals_ = r.Get<int64_t>();
+    is_overlap_ = r.GetBoolVector();
+    frame_of_view_ = r.GetVector<int64_t>();
+    stamp_of_view_ = r.GetVector<double>();
+    dropped_ = nlohmann::ordered_json::parse(r.GetString());
+    clouds_.Load(r);
+    records_.Load(r);
+    SCAL3R_THROW_CHECK(online_poses.size() == is_overlap_.size() && frame_of_view_.size() == is_overlap_.size() &&
+                       stamp_of_view_.size() == is_overlap_.size())
+        << r.name() << ": " << online_poses.size() << " views in the pipeline, " << is_overlap_.size()
+        << " in the outputs";
+    std::string rows, keyframe_lines;
+    for (size_t v = 0; v < online_poses.size(); ++v) {
+      if (!is_overlap_[v]) rows += FormatTumLine(stamp_of_view_[v], online_poses[v].ToMatrix());
+    }
+    for (const frame_t k : keyframes) keyframe_lines += std::to_string(k) + "\n";
+    std::filesystem::remove(o_.out / "trajectory.tum");
+    if (!rows.empty()) {
+      WriteFileAtomically(o_.out / "trajectory.tum", rows);
+      partial_trajectory_.open(o_.out / "trajectory.tum", std::ios::app);
+    }
+    WriteFileAtomically(o_.out / "keyframes.txt", keyframe_lines);
+    partial_keyframes_.open(o_.out / "keyframes.txt", std::ios::app);
+    SCAL3R_THROW_CHECK(partial_keyframes_.good()) << o_.out.string() << ": cannot write the outputs";
+  }
+  // Whether the spools stay after the process (a checkpoint of an unfinished run refers to them).
+  void KeepSpools(bool keep) {
+    clouds_.Keep(keep);
+    records_.Keep(keep);
   }
 
   // Returns the view's points (camera frame) when it is a keyframe, else null.
@@ -520,7 +672,7 @@ class RunOutputWriter {
   // read once the point cloud is written.
   void Finish(const std::vector<Rigid3d>& poses, const std::set<frame_t>& keyframes, bool stamps_from_names,
               const nlohmann::ordered_json& options, const FrameSourceStats& input,
-              std::array<int, 2> frame_hw, const Timer& total,
+              std::array<int, 2> frame_hw, const Timer& total, double seconds_before,
               ReconstructionSummary* summary) {
     partial_trajectory_.close();
     partial_keyframes_.close();
@@ -567,7 +719,7 @@ class RunOutputWriter {
     WriteRunCameras(o_.out / "cameras.json", cameras_);
     summary->points = clouds_.points();
     summary->keyframes = static_cast<int64_t>(keyframes.size());
-    summary->seconds = total.ElapsedSeconds();
+    summary->seconds = seconds_before + total.ElapsedSeconds();
     nlohmann::ordered_json report;
     report["options"] = options;
     report["summary"] = {{"frames", summary->frames}, {"views", summary->views}, {"keyframes", summary->keyframes},
@@ -581,6 +733,10 @@ class RunOutputWriter {
                          {"dropped_frames", input.dropped},
                          {"pose_graph_views", summary->graph_views},
                          {"pose_graph_factors", summary->graph_factors},
+                         {"checkpoints", summary->checkpoints},
+                         {"checkpoint_seconds", summary->checkpoint_seconds},
+                         {"checkpoint_mb", static_cast<double>(summary->checkpoint_bytes) / 1e6},
+                         {"resumes", summary->resumes},
                          {"frame_hw", frame_hw}};
     // Views whose backbone outputs held NaN or Inf: kept out of the pose graph (OnlinePipeline).
     report["dropped_views"] = dropped_;
@@ -598,6 +754,9 @@ class RunOutputWriter {
   static const ReconstructionOptions& CreateOutputFolder(const ReconstructionOptions& o) {
     std::filesystem::create_directories(o.out);
     return o;
+  }
+  static bool HoldInMemory(const ReconstructionOptions& o) {
+    return o.pipeline.keep_all_state && o.checkpoint_every == 0 && !o.resume;
   }
 
   // The frame's intrinsics: predicted (STream3R) or estimated from its self point map, at the
@@ -750,7 +909,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"max_frames", o.frames.max_frames}, {"drop_frames", o.frames.drop_frames},
           {"queue_size", o.frames.queue_size}, {"stream_timeout_s", o.frames.stream_timeout_s},
           {"reset_interval", o.reset_interval}, {"keep_all_state", o.pipeline.keep_all_state},
-          {"pgo_full_views", o.pipeline.pgo_full_views},
+          {"pgo_full_views", o.pipeline.pgo_full_views}, {"checkpoint_every", o.checkpoint_every},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
@@ -769,10 +928,102 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"model_string", b.model_string}};
 }
 
+// out/checkpoint.bin (ReconstructionOptions::checkpoint_every): one file, replaced atomically, so
+// that a kill at any moment leaves the previous one whole.
+constexpr char kCheckpointMagic[] = "scal3r run checkpoint 1";
+
+std::filesystem::path CheckpointPath(const std::filesystem::path& out) { return out / "checkpoint.bin"; }
+
+// The loop's own counters, saved with the parts.
+struct RunProgress {
+  ReconstructionSummary summary;  // frames, views, loops, dropped_views, resumes
+  std::vector<Rigid3d> absolute;  // the backbone's own poses per view
+  double seconds = 0.0;           // run time of the processes before this one
+  FrameSourceStats input;         // live input: what the processes before this one captured and dropped
+  int64_t next_index = 0;         // live input: the index the next frame gets
+};
+
+// The options that decide the results: everything the report records except where the outputs
+// go, the live view's port and the checkpoint interval.
+nlohmann::ordered_json CheckpointOptions(nlohmann::ordered_json options) {
+  for (const char* key : {"out", "serve_port", "checkpoint_every"}) options.erase(key);
+  return options;
+}
+
+// Returns the file's size.
+size_t WriteRunCheckpoint(const std::filesystem::path& path, const nlohmann::ordered_json& options,
+                          const RunProgress& progress, OnlinePipeline& pipeline, const FramePreprocessor& preprocessor,
+                          RunOutputWriter& writer) {
+  size_t bytes = 0;
+  WriteFileAtomically(path, [&](std::ostream& os) {
+    BinaryWriter w(&os);
+    w.Tag(kCheckpointMagic);
+    w.PutString(CheckpointOptions(options).dump());
+    w.Put<int32_t>(at::get_num_threads());
+    w.Tag("run");
+    const ReconstructionSummary& s = progress.summary;
+    for (const int64_t v : {s.frames, s.views, s.loops, s.dropped_views, s.resumes, progress.input.captured,
+                            progress.input.dropped, progress.next_index}) {
+      w.Put(v);
+    }
+    w.Put(progress.seconds);
+    PutRigidVector(w, progress.absolute);
+    pipeline.SaveState(w);
+    preprocessor.Save(w);
+    writer.Save(w);
+    w.Tag("end");
+    SCAL3R_THROW_CHECK(w.good()) << path.string() << ": cannot write (disk full?)";
+    bytes = w.bytes_written();
+  });
+  return bytes;
+}
+
+// Reads out/checkpoint.bin back into the parts of a run made with the same options.
+void ReadRunCheckpoint(const std::filesystem::path& path, const nlohmann::ordered_json& options,
+                       const torch::Device& device, RunProgress* progress, OnlinePipeline* pipeline,
+                       FramePreprocessor* preprocessor, RunOutputWriter* writer) {
+  SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(path))
+      << path.string() << ": no checkpoint to resume from (a run with --checkpoint-every N writes one; a run that "
+      << "finished its input removes it)";
+  BinaryReader r(ReadFileToString(path), path.string());
+  r.Expect(kCheckpointMagic);
+  const nlohmann::ordered_json saved = nlohmann::ordered_json::parse(r.GetString());
+  const nlohmann::ordered_json now = CheckpointOptions(options);
+  for (const auto& [key, value] : now.items()) {
+    const auto it = saved.find(key);
+    SCAL3R_THROW_CHECK(it != saved.end() && *it == value)
+        << path.string() << ": the run was checkpointed with " << key << " = "
+        << (it == saved.end() ? std::string("(none)") : it->dump()) << ", this command line gives " << value.dump()
+        << " (resume with the same options)";
+  }
+  SCAL3R_THROW_CHECK(saved.size() == now.size()) << path.string() << ": the checkpoint's options have "
+                                                 << saved.size() << " entries, these " << now.size();
+  const int32_t threads = r.Get<int32_t>();
+  if (threads != at::get_num_threads()) {
+    spdlog::warn("{}: checkpointed with {} threads, resuming with {}: the results match an uninterrupted run "
+                 "within float tolerance, not bit for bit", path.string(), threads, at::get_num_threads());
+  }
+  r.Expect("run");
+  ReconstructionSummary& s = progress->summary;
+  for (int64_t* v : {&s.frames, &s.views, &s.loops, &s.dropped_views, &s.resumes, &progress->input.captured,
+                     &progress->input.dropped, &progress->next_index}) {
+    *v = r.Get<int64_t>();
+  }
+  progress->seconds = r.Get<double>();
+  progress->absolute = GetRigidVector(r);
+  pipeline->LoadState(r, device);
+  preprocessor->Load(r);
+  writer->Load(r, pipeline->online_poses(), pipeline->keyframes());
+  r.Expect("end");
+  SCAL3R_THROW_CHECK(r.at_end()) << path.string() << ": bytes after the end of the checkpoint";
+  SCAL3R_THROW_CHECK(pipeline->num_views() == s.views && static_cast<int64_t>(progress->absolute.size()) == s.views)
+      << path.string() << ": " << s.views << " views in the run, " << pipeline->num_views() << " in the pipeline";
+}
+
 }  // namespace
 
 ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
-                                        const std::function<void(int64_t, int64_t)>& progress) {
+                                        const std::function<void(int64_t, int64_t)>& on_progress) {
   SCAL3R_THROW_CHECK(options.Check()) << "invalid ReconstructionOptions";
   SCAL3R_THROW_CHECK(std::filesystem::is_regular_file(options.weights))
       << options.weights.string() << ": weights not found";
@@ -784,6 +1035,9 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     o.point_confidence = *metadata.min_confidence;
   }
   RunBackbone b = ResolveRunBackbone(o, metadata);
+  SCAL3R_THROW_CHECK(!o.resume || std::filesystem::is_regular_file(CheckpointPath(o.out)))
+      << CheckpointPath(o.out).string() << ": no checkpoint to resume from (a run with --checkpoint-every N writes "
+      << "one; a run that finished its input removes it)";
   const Timer total;
   auto source = OpenReconstructionInput(o);
   // The live view listens before anything is loaded or written: a port in use fails first.
@@ -821,10 +1075,44 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   OnlinePipeline pipeline(b.backbone, pipeline_options, expected_views, loop_model);
   FramePreprocessor preprocessor(b.name == "stream3r", b.size, o.crop, device, b.input_width, b.input_height);
   RunOutputWriter writer(o, b.name == "stream3r" ? "stream3r" : "weiszfeld");
+  const nlohmann::ordered_json options_report = OptionsReport(o, b, relative_pose, pipeline_options);
+  const bool live_input = IsLiveInput(o.input.string()) && o.input_files.empty();
 
-  ReconstructionSummary summary;
-  std::vector<Rigid3d> absolute;  // the backbone's own poses per view
+  RunProgress progress;
+  ReconstructionSummary& summary = progress.summary;
+  std::vector<Rigid3d>& absolute = progress.absolute;
+  const bool checkpointing = o.checkpoint_every > 0 || o.resume;
+  int64_t checkpoints = 0;
+  double checkpoint_seconds = 0.0;
+  const auto checkpoint = [&] {
+    RunProgress saved = progress;
+    saved.seconds += total.ElapsedSeconds();
+    const FrameSourceStats now = source->stats();
+    saved.input.captured += now.captured;
+    saved.input.dropped += now.dropped;
+    writer.KeepSpools(true);  // before the file exists: it refers to them
+    const Timer timer;
+    summary.checkpoint_bytes =
+        static_cast<int64_t>(WriteRunCheckpoint(CheckpointPath(o.out), options_report, saved, pipeline, preprocessor, writer));
+    checkpoint_seconds += timer.ElapsedSeconds();
+    ++checkpoints;
+  };
+  if (o.resume) {
+    ReadRunCheckpoint(CheckpointPath(o.out), options_report, device, &progress, &pipeline, &preprocessor, &writer);
+    writer.KeepSpools(true);
+    ++summary.resumes;
+    const int64_t skipped = live_input ? 0 : source->Skip(summary.frames);
+    SCAL3R_THROW_CHECK(live_input || skipped == summary.frames)
+        << o.input.string() << ": " << skipped << " frames, but the checkpoint has done " << summary.frames;
+    spdlog::info("resuming {} after frame {} ({} views, {} keyframes)", o.out.string(), summary.frames,
+                 summary.views, pipeline.keyframes().size());
+  }
   while (auto frame = source->Next()) {
+    if (live_input && o.resume) {  // a resumed live input counts on from the checkpoint's frames
+      frame->index += progress.next_index;
+      frame->name = "frame_" + std::to_string(frame->index);
+    }
+    progress.next_index = frame->index + 1;
     const FramePreprocessor::Input in = preprocessor.Prepare(*frame);
     const bool reset = o.reset_interval > 0 && (summary.frames + 1) % o.reset_interval == 0;
     ++summary.frames;
@@ -857,7 +1145,8 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
       if (live) live->AddView(r, frame->index, summary.frames, total.ElapsedSeconds(), points, pipeline);
       ++summary.views;
     }
-    if (progress) progress(summary.frames, expected_frames);
+    if (on_progress) on_progress(summary.frames, expected_frames);
+    if (o.checkpoint_every > 0 && summary.frames % o.checkpoint_every == 0 && !InterruptRequested()) checkpoint();
     if (InterruptRequested()) {
       summary.interrupted = true;
       spdlog::warn("interrupted: stopping after frame {}, writing the outputs (again to abort)", summary.frames);
@@ -866,7 +1155,12 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   }
   if (!summary.interrupted && InterruptRequested()) summary.interrupted = true;  // while waiting for a live frame
   SCAL3R_THROW_CHECK(summary.frames > 0) << o.input.string() << ": no frames";
-  const FrameSourceStats input_stats = source->stats();
+  // An interrupted run, or a live input that ended, can go on later (--resume): the state now.
+  const bool resumable = checkpointing && (summary.interrupted || live_input);
+  if (resumable) checkpoint();
+  FrameSourceStats input_stats = source->stats();
+  input_stats.captured += progress.input.captured;
+  input_stats.dropped += progress.input.dropped;
   summary.input_dropped_frames = input_stats.dropped;
   if (input_stats.dropped > 0) {
     spdlog::info("{}: {} of {} captured frames dropped (--drop-frames {}, queue of {})", o.input.string(),
@@ -878,9 +1172,10 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   summary.graph_views = static_cast<int64_t>(pipeline.graph_views());
   summary.graph_factors = static_cast<int64_t>(pipeline.graph_factors());
   if (!relative_pose) poses = absolute;
-  writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(),
-                OptionsReport(o, b, relative_pose, pipeline_options), input_stats,
-                {preprocessor.height(), preprocessor.width()}, total, &summary);
+  summary.checkpoints = checkpoints;
+  summary.checkpoint_seconds = checkpoint_seconds;
+  writer.Finish(poses, pipeline.keyframes(), preprocessor.stamps_from_names(), options_report, input_stats,
+                {preprocessor.height(), preprocessor.width()}, total, progress.seconds, &summary);
   for (const ExportFormat format : o.exports) {
     ExportOptions e;
     e.run_dir = o.out;
@@ -898,6 +1193,13 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     const ReportSummary s = WriteRunReport(ro);
     spdlog::info("{}: report ({:.1f} MB, {} of {} points in the viewer)", s.path.string(), s.bytes / 1e6,
                  s.viewer_points, s.points);
+  }
+  if (checkpointing && !resumable) {
+    // The whole input is done: the checkpoint and its spools go.
+    std::filesystem::remove(CheckpointPath(o.out));
+    writer.KeepSpools(false);
+  } else if (resumable) {
+    spdlog::info("{}: the run can go on with the same command line and --resume", CheckpointPath(o.out).string());
   }
   if (live) live->Finish(poses, pipeline.keyframes(), summary, o.report);
   return summary;

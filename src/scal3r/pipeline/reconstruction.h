@@ -86,6 +86,17 @@ struct ReconstructionOptions {
   // run it keeps serving for serve_linger_s seconds (< 0: until the process is stopped).
   int serve_port = -1;
   double serve_linger_s = 0.0;
+  // Every this many input frames (0: never) the complete state of the run (the backbone's memory,
+  // the reference buffer and archive, keyframe points, the loop index, the pose graph, the outputs
+  // so far) goes atomically into out/checkpoint.bin, and also when the run is interrupted
+  // (SIGINT / SIGTERM) or a live input ends. A run that reads its whole input removes it at the end.
+  int checkpoint_every = 0;
+  // Continue the interrupted (or killed) run in `out` from out/checkpoint.bin: the same options
+  // (checked: the first that differs is named), the frames after the checkpoint's; it ends with
+  // the outputs an uninterrupted run writes, bit for bit on CPU with the same thread count and
+  // synchronous global solves (pipeline.pgo.background false), else within float tolerance.
+  // Throws scal3r::Error when there is no checkpoint or it belongs to other options.
+  bool resume = false;
   // Called after the backbone for every input frame (not for overlap views, nor for a frame whose
   // outputs were not finite: ViewResult::non_finite), before the next one.
   std::function<void(const FramePointMap&)> on_frame_points;
@@ -113,6 +124,11 @@ struct ReconstructionSummary {
   int64_t input_dropped_frames = 0;
   // The pose graph at the end (OnlinePipelineOptions::pgo_full_views): views and factors kept.
   int64_t graph_views = 0, graph_factors = 0;
+  // Checkpoints written by this process (their time, the last one's size), and how often the run
+  // was resumed (0: never).
+  int64_t checkpoints = 0, resumes = 0;
+  double checkpoint_seconds = 0.0;
+  int64_t checkpoint_bytes = 0;
 };
 
 // The reference's per-benchmark settings for the backbone ("cut3r" or "stream3r").

@@ -457,6 +457,11 @@ class SynthSource : public FrameSource {
     return out;
   }
   int64_t size_hint() const override { return hint_; }
+  int64_t Skip(int64_t n) override {
+    const int64_t skipped = std::min(hint_ - returned_, std::max<int64_t>(n, 0));
+    returned_ += skipped;
+    return skipped;
+  }
 
  private:
   std::shared_ptr<SynthSequence> sequence_;
