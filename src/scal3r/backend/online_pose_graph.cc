@@ -382,13 +382,13 @@ void PutFactor(BinaryWriter& w, const PoseGraphFactor& f) {
 
 PoseGraphFactor GetFactor(BinaryReader& r) {
   PoseGraphFactor f;
-  f.kind = r.Get<PoseGraphFactor::Kind>();
+  f.kind = r.GetEnum<PoseGraphFactor::Kind>(2);
   f.a = r.Get<node_t>();
   f.b = r.Get<node_t>();
   f.measured = GetRigid(r);
   f.sqrt_information = GetEigen<Matrix6d>(r);
-  f.residual = r.Get<ResidualType>();
-  f.robust.type = r.Get<RobustKernel::Type>();
+  f.residual = r.GetEnum<ResidualType>(2);
+  f.robust.type = r.GetEnum<RobustKernel::Type>(2);
   f.robust.k = r.Get<double>();
   return f;
 }

@@ -166,6 +166,50 @@ TEST_F(RunLive, EndlessStreamDropsFramesAndStopsOnSigterm) {
   for (const char* f : {"points.ply", "cameras.json", "keyframes.txt"}) EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
 }
 
+// A live run stopped with SIGTERM keeps its checkpoint (--checkpoint-every) and goes on with
+// --resume on the frames that come now: one trajectory, frame indices and capture times counting on
+// across the stop, the counts of both processes in run.json.
+TEST_F(RunLive, StoppedLiveRunResumesWithTheFramesThatComeNow) {
+  const std::vector<cv::Mat> frames = RenderFrames(dir_, 20);
+  ASSERT_EQ(frames.size(), 20u);
+  MjpegTestServer server(frames, 30.0, MjpegTestServer::Mode::kLoop);
+  const fs::path out = dir_ / "live";
+  std::vector<std::string> args = {"run", "--input", server.url(), "--out", out.string(), "--threads", "1",
+                                   "--checkpoint-every", "1000", "--no-loop-closure"};
+  const auto run_until = [&](const std::vector<std::string>& a, int rows, const std::string& tag) {
+    const pid_t pid = testing::SpawnScal3r(a, {}, dir_, tag);
+    const auto start = std::chrono::steady_clock::now();
+    while (Rows(out / "trajectory.tum") < rows && std::chrono::steady_clock::now() - start < std::chrono::seconds(120)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ::kill(pid, SIGTERM);
+    EXPECT_EQ(testing::WaitForExit(pid, 120.0), 0) << ReadFileToString(dir_ / (tag + ".err"));
+  };
+  run_until(args, 6, "first");
+  ASSERT_TRUE(fs::exists(out / "checkpoint.bin")) << ReadFileToString(dir_ / "first.err");
+  const nlohmann::json first = ReadRunJson(out);
+  const int64_t first_frames = first["summary"]["frames"].get<int64_t>();
+  const int64_t first_captured = first["summary"]["captured_frames"].get<int64_t>();
+  const double first_end = ReadTumTrajectory(out / "trajectory.tum").timestamps_s.back();
+  args.push_back("--resume");
+  run_until(args, static_cast<int>(first_frames) + 6, "second");
+  ASSERT_TRUE(fs::exists(out / "checkpoint.bin"));
+  const nlohmann::json run = ReadRunJson(out);
+  const nlohmann::json& s = run["summary"];
+  EXPECT_EQ(s["resumes"].get<int>(), 1);
+  EXPECT_GE(s["frames"].get<int64_t>(), first_frames + 6);
+  EXPECT_GT(s["captured_frames"].get<int64_t>(), first_captured);
+  const Trajectory t = ReadTumTrajectory(out / "trajectory.tum");
+  ASSERT_EQ(static_cast<int64_t>(t.size()), s["frames"].get<int64_t>());
+  EXPECT_GT(t.timestamps_s[static_cast<size_t>(first_frames)], first_end);
+  for (size_t i = 1; i < t.size(); ++i) EXPECT_GT(t.timestamps_s[i], t.timestamps_s[i - 1]) << i;
+  const nlohmann::json& per_frame = run["frames"];
+  ASSERT_EQ(per_frame.size(), t.size());
+  for (size_t i = 1; i < per_frame.size(); ++i) {
+    EXPECT_GT(per_frame[i]["frame"].get<int64_t>(), per_frame[i - 1]["frame"].get<int64_t>()) << i;
+  }
+}
+
 TEST_F(RunLive, StreamThatCannotBeOpenedIsBadInput) {
   const std::string url = "http://127.0.0.1:" + std::to_string(testing::FreeLoopbackPort()) + "/stream.mjpg";
   const testing::CliResult r = testing::RunScal3r({"run", "--input", url, "--out", (dir_ / "out").string(),

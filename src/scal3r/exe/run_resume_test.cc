@@ -2,8 +2,8 @@
 // while it resumes) or stopped with SIGINT, then resumed with the same command line, ends with the
 // outputs of the uninterrupted run, byte for byte (CPU, one thread, synchronous global solves, loop
 // closure and pose-graph retirements on). Checkpoints change no output; a resume with other options
-// or without a checkpoint is refused with exit 2 and touches nothing; a finished run removes its
-// checkpoint; a fresh run in the folder removes a stale one. The committed demonstration model on a
+// or without a checkpoint is refused with exit 2 and touches nothing, as is a new run in a folder
+// with a checkpoint; a finished run removes its checkpoint. The committed demonstration model on a
 // rendered ring route that revisits its start.
 #include <signal.h>
 
@@ -147,6 +147,7 @@ TEST_F(RunResume, InterruptedRunResumesAndBadResumesAreRefused) {
   ASSERT_TRUE(stopped["summary"]["interrupted"].get<bool>());
   ASSERT_TRUE(fs::exists(out / "checkpoint.bin"));
   const std::string checkpoint = ReadFileToString(out / "checkpoint.bin");
+  const std::string trajectory = ReadFileToString(out / "trajectory.tum");  // the interrupted run's final poses
 
   // Other options: refused, naming the option; nothing in the folder changes.
   std::vector<std::string> other = Args(out, {"--checkpoint-every", "25", "--kf-window", "6", "--resume"});
@@ -154,6 +155,7 @@ TEST_F(RunResume, InterruptedRunResumesAndBadResumesAreRefused) {
   EXPECT_EQ(refused.exit_code, 2);
   EXPECT_NE(refused.err.find("kf_window"), std::string::npos) << refused.err;
   EXPECT_TRUE(ReadFileToString(out / "checkpoint.bin") == checkpoint);
+  EXPECT_TRUE(ReadFileToString(out / "trajectory.tum") == trajectory);
   ASSERT_TRUE(fs::exists(out / ".points.spool"));
   // No checkpoint: refused, and no folder made.
   const testing::CliResult none = testing::RunScal3r(Args(dir_ / "none", {"--resume"}), dir_);
@@ -170,13 +172,18 @@ TEST_F(RunResume, InterruptedRunResumesAndBadResumesAreRefused) {
   // A finished run has nothing to resume.
   EXPECT_EQ(testing::RunScal3r(resume, dir_).exit_code, 2);
 
-  // A fresh run in a folder with a stale checkpoint removes it (its spools are replaced).
+  // A new run in a folder holding an unfinished run's checkpoint is refused (it would replace what
+  // --resume can still finish), touching nothing; without the file it runs.
   const fs::path stale = dir_ / "stale";
   fs::create_directories(stale);
   WriteFileAtomically(stale / "checkpoint.bin", checkpoint);
   const testing::CliResult fresh = testing::RunScal3r(Args(stale, {"--max-frames", "5"}), dir_);
-  ASSERT_EQ(fresh.exit_code, 0) << fresh.err;
-  EXPECT_FALSE(fs::exists(stale / "checkpoint.bin"));
+  EXPECT_EQ(fresh.exit_code, 2);
+  EXPECT_NE(fresh.err.find("checkpoint.bin: an interrupted run can go on here"), std::string::npos) << fresh.err;
+  EXPECT_TRUE(ReadFileToString(stale / "checkpoint.bin") == checkpoint);
+  EXPECT_FALSE(fs::exists(stale / "groundtruth.tum"));
+  fs::remove(stale / "checkpoint.bin");
+  EXPECT_EQ(testing::RunScal3r(Args(stale, {"--max-frames", "5"}), dir_).exit_code, 0);
 }
 
 }  // namespace

@@ -62,7 +62,8 @@ KvPair GetKv(BinaryReader& r, const torch::Device& device) {
   kv.v = GetTensor(r, device);
   const int64_t capacity = r.Get<int64_t>();
   if (capacity > 0 && kv.k.defined()) {
-    SCAL3R_THROW_CHECK(kv.k.dim() == 4 && capacity >= kv.k.size(2))
+    SCAL3R_THROW_CHECK(kv.k.dim() == 4 && kv.v.defined() && kv.v.sizes() == kv.k.sizes() && capacity >= kv.k.size(2) &&
+                       capacity <= 2 * kv.k.size(2) + 4096)
         << r.name() << ": KV cache buffer of " << capacity << " tokens for a cache of " << kv.k.sizes();
     std::vector<int64_t> shape = kv.k.sizes().vec();
     shape[2] = capacity;

@@ -97,6 +97,12 @@ torch::Tensor GetTensor(BinaryReader& r, const torch::Device& device) {
   const std::vector<int64_t> strides = r.GetVector<int64_t>();
   SCAL3R_THROW_CHECK(sizes.size() == strides.size()) << r.name() << ": tensor with " << sizes.size() << " sizes and "
                                                      << strides.size() << " strides";
+  uint64_t bytes = c10::elementSize(dtype);
+  for (size_t d = 0; d < sizes.size(); ++d) {
+    SCAL3R_THROW_CHECK(sizes[d] >= 0 && strides[d] >= 0 && (sizes[d] == 0 || bytes <= r.remaining() / sizes[d]))
+        << r.name() << ": a tensor of sizes " << torch::IntArrayRef(sizes) << " does not fit in the file";
+    bytes *= static_cast<uint64_t>(sizes[d]);
+  }
   torch::Tensor c = torch::empty(sizes, torch::TensorOptions().dtype(dtype));
   r.GetBytes(c.data_ptr(), c.nbytes());
   torch::Tensor t = torch::empty_strided(sizes, strides, torch::TensorOptions().dtype(dtype).device(device));

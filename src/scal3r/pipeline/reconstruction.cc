@@ -64,6 +64,12 @@ class SpoolFile {
   std::ofstream& out() { return out_; }
   void CheckWritten() { SCAL3R_THROW_CHECK(out_.good()) << path_.string() << ": cannot write (disk full?)"; }
   void Keep(bool keep) { keep_ = keep; }
+  void Remove() {
+    out_.close();
+    keep_ = false;
+    std::error_code ignored;
+    std::filesystem::remove(path_, ignored);
+  }
   // Flushed; its length, for a checkpoint.
   uint64_t Flush() {
     SCAL3R_THROW_CHECK(active_) << path_.string() << ": a run checkpoint needs the data spooled, not held";
@@ -80,7 +86,8 @@ class SpoolFile {
     SCAL3R_THROW_CHECK(!error && size >= bytes)
         << path_.string() << ": " << (error ? "missing" : std::to_string(size) + " bytes")
         << ", the checkpoint counts " << bytes << " (the run folder was changed after the checkpoint?)";
-    std::filesystem::resize_file(path_, bytes);
+    std::filesystem::resize_file(path_, bytes, error);
+    SCAL3R_THROW_CHECK(!error) << path_.string() << ": cannot cut back to " << bytes << " bytes: " << error.message();
     out_.open(path_, mode_ | std::ios::app | std::ios::ate);  // ate: tellp() counts from the end
     SCAL3R_THROW_CHECK(out_.good()) << path_.string() << ": cannot write";
   }
@@ -103,6 +110,10 @@ class KeyframeCloudStore {
   KeyframeCloudStore(std::filesystem::path spool, bool in_memory, bool resume)
       : spool_(std::move(spool), std::ios::binary, !in_memory, resume) {}
   void Keep(bool keep) { spool_.Keep(keep); }
+  void RemoveSpool() {
+    in_.close();
+    spool_.Remove();
+  }
   // The counts and the spool's length into a run checkpoint (spooling only); Load resumes there.
   void Save(BinaryWriter& w) {
     const uint64_t bytes = spool_.Flush();
@@ -113,8 +124,10 @@ class KeyframeCloudStore {
   void Load(BinaryReader& r) {
     points_ = r.Get<int64_t>();
     sources_ = r.Get<uint8_t>() != 0;
-    spool_.Resume(r.Get<uint64_t>());
+    resume_bytes_ = r.Get<uint64_t>();
   }
+  // After Load, once the resume is checked: the spool cut back to the checkpoint, for appending.
+  void Resume() { spool_.Resume(resume_bytes_); }
 
   // The keyframe as stored, valid until the next Add.
   const KeyframePoints& Add(KeyframePoints kp) {
@@ -173,6 +186,7 @@ class KeyframeCloudStore {
   }
 
   SpoolFile spool_;
+  uint64_t resume_bytes_ = 0;
   std::ifstream in_;
   std::vector<KeyframePoints> held_;
   size_t next_ = 0;
@@ -188,6 +202,7 @@ class FrameRecordStore {
   FrameRecordStore(std::filesystem::path spool, bool in_memory, bool resume)
       : spool_(std::move(spool), std::ios::openmode(), !in_memory, resume) {}
   void Keep(bool keep) { spool_.Keep(keep); }
+  void RemoveSpool() { spool_.Remove(); }
   // As KeyframeCloudStore's.
   void Save(BinaryWriter& w) {
     const uint64_t bytes = spool_.Flush();
@@ -196,8 +211,9 @@ class FrameRecordStore {
   }
   void Load(BinaryReader& r) {
     count_ = r.Get<int64_t>();
-    spool_.Resume(r.Get<uint64_t>());
+    resume_bytes_ = r.Get<uint64_t>();
   }
+  void Resume() { spool_.Resume(resume_bytes_); }
   void Add(nlohmann::ordered_json record) {
     if (!spool_.active()) {
       held_.push_back(std::move(record));
@@ -235,6 +251,7 @@ class FrameRecordStore {
 
  private:
   SpoolFile spool_;
+  uint64_t resume_bytes_ = 0;
   std::vector<nlohmann::ordered_json> held_;
   int64_t count_ = 0;
 };
@@ -520,8 +537,6 @@ class RunOutputWriter {
     save_frames_ = !o.exports.empty() && (!o.input_files.empty() || !std::filesystem::is_directory(o.input));
     if (save_frames_) std::filesystem::create_directories(o.out / "frames");
     if (o.resume) return;
-    // A checkpoint of an earlier run here refers to spools this run replaces.
-    std::filesystem::remove(o.out / "checkpoint.bin");
     // trajectory.tum appears with its first row (a TUM file without poses does not parse); an
     // earlier run's goes now, so that the folder never mixes two runs' trajectories.
     std::filesystem::remove(o.out / "trajectory.tum");
@@ -530,8 +545,7 @@ class RunOutputWriter {
   }
 
   // Everything the final outputs need from the views so far into a run checkpoint (the spools
-  // by their length), and back: Load also rewrites the growing trajectory.tum and keyframes.txt
-  // as they were at the checkpoint (from the online poses and keyframes the pipeline restored).
+  // by their length), and back (Load reads, Resume then changes the folder).
   void Save(BinaryWriter& w) {
     w.Tag("run_outputs");
     w.Put<uint64_t>(cameras_.frames.size());
@@ -555,7 +569,7 @@ class RunOutputWriter {
     clouds_.Save(w);
     records_.Save(w);
   }
-  void Load(BinaryReader& r, const std::vector<Rigid3d>& online_poses, const std::set<frame_t>& keyframes) {
+  void Load(BinaryReader& r, const std::vector<Rigid3d>& online_poses) {
     r.Expect("run_outputs");
     cameras_.frames.resize(r.GetCount(sizeof(int64_t)));
     for (RunFrameCamera& c : cameras_.frames) {
@@ -575,13 +589,24 @@ class RunOutputWriter {
     is_overlap_ = r.GetBoolVector();
     frame_of_view_ = r.GetVector<int64_t>();
     stamp_of_view_ = r.GetVector<double>();
-    dropped_ = nlohmann::ordered_json::parse(r.GetString());
+    const std::string dropped = r.GetString();
+    try {
+      dropped_ = nlohmann::ordered_json::parse(dropped);
+    } catch (const std::exception& e) {
+      SCAL3R_THROW() << r.name() << ": unreadable dropped-view records: " << e.what();
+    }
     clouds_.Load(r);
     records_.Load(r);
     SCAL3R_THROW_CHECK(online_poses.size() == is_overlap_.size() && frame_of_view_.size() == is_overlap_.size() &&
                        stamp_of_view_.size() == is_overlap_.size())
         << r.name() << ": " << online_poses.size() << " views in the pipeline, " << is_overlap_.size()
         << " in the outputs";
+  }
+  // After Load, once the whole resume is checked (the first change to the folder): the spools cut
+  // back to the checkpoint, trajectory.tum and keyframes.txt as they were then.
+  void Resume(const std::vector<Rigid3d>& online_poses, const std::set<frame_t>& keyframes) {
+    clouds_.Resume();
+    records_.Resume();
     std::string rows, keyframe_lines;
     for (size_t v = 0; v < online_poses.size(); ++v) {
       if (!is_overlap_[v]) rows += FormatTumLine(stamp_of_view_[v], online_poses[v].ToMatrix());
@@ -600,6 +625,11 @@ class RunOutputWriter {
   void KeepSpools(bool keep) {
     clouds_.Keep(keep);
     records_.Keep(keep);
+  }
+  // The spools go now (after Finish; the run is done).
+  void RemoveSpools() {
+    clouds_.RemoveSpool();
+    records_.RemoveSpool();
   }
 
   // Returns the view's points (camera frame) when it is a keyframe, else null.
@@ -891,6 +921,13 @@ class LivePublisher {
   int64_t last_refresh_ = 0;
 };
 
+// The size of a file (0 for none): with its path, what tells a checkpoint's weights from others.
+int64_t FileBytes(const std::filesystem::path& path) {
+  std::error_code error;
+  const uintmax_t bytes = path.empty() ? 0 : std::filesystem::file_size(path, error);
+  return error ? 0 : static_cast<int64_t>(bytes);
+}
+
 nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBackbone& b, bool relative_pose,
                                      const OnlinePipelineOptions& pipeline) {
   const bool loop_closure = pipeline.enable_loop_closure;
@@ -910,6 +947,14 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"queue_size", o.frames.queue_size}, {"stream_timeout_s", o.frames.stream_timeout_s},
           {"reset_interval", o.reset_interval}, {"keep_all_state", o.pipeline.keep_all_state},
           {"pgo_full_views", o.pipeline.pgo_full_views}, {"checkpoint_every", o.checkpoint_every},
+          {"point_subsample", o.point_subsample}, {"keyframe_subsample", pipeline.subsample},
+          {"relpose_sigma_rot", pipeline.noise.sigma_rot_base}, {"relpose_sigma_trans", pipeline.noise.sigma_trans_base},
+          {"pgo_window", pipeline.pgo.window_size}, {"pgo_loop_gap", pipeline.pgo.loop_gap},
+          {"pgo_global_every", pipeline.pgo.global_every}, {"loop_robust", pipeline.loop_robust},
+          {"loop_gate", pipeline.loop_gate}, {"global_pose_init", pipeline.global_pose_init},
+          {"global_prior_sigma", pipeline.global_prior_sigma}, {"loop_contrast_quirk", pipeline.loop_contrast_quirk},
+          {"place_index", pipeline.loop.index.description}, {"model_config", o.model_config.string()},
+          {"weights_bytes", FileBytes(o.weights)}, {"loop_weights_bytes", FileBytes(o.loop_weights)},
           {"relative_pose", relative_pose}, {"pgo", o.pipeline.enable_pgo},
           {"loop_closure", loop_closure},
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
@@ -943,10 +988,10 @@ struct RunProgress {
   int64_t next_index = 0;         // live input: the index the next frame gets
 };
 
-// The options that decide the results: everything the report records except where the outputs
-// go, the live view's port and the checkpoint interval.
+// The options that decide the results: everything run.json records except where the outputs go,
+// the live view's port, the checkpoint interval and the report (written at the end).
 nlohmann::ordered_json CheckpointOptions(nlohmann::ordered_json options) {
-  for (const char* key : {"out", "serve_port", "checkpoint_every"}) options.erase(key);
+  for (const char* key : {"out", "serve_port", "checkpoint_every", "report"}) options.erase(key);
   return options;
 }
 
@@ -978,7 +1023,8 @@ size_t WriteRunCheckpoint(const std::filesystem::path& path, const nlohmann::ord
   return bytes;
 }
 
-// Reads out/checkpoint.bin back into the parts of a run made with the same options.
+// Reads out/checkpoint.bin back into the parts of a run made with the same options; changes no
+// file (RunOutputWriter::Resume does, once the caller has checked the rest).
 void ReadRunCheckpoint(const std::filesystem::path& path, const nlohmann::ordered_json& options,
                        const torch::Device& device, RunProgress* progress, OnlinePipeline* pipeline,
                        FramePreprocessor* preprocessor, RunOutputWriter* writer) {
@@ -987,7 +1033,12 @@ void ReadRunCheckpoint(const std::filesystem::path& path, const nlohmann::ordere
       << "finished its input removes it)";
   BinaryReader r(ReadFileToString(path), path.string());
   r.Expect(kCheckpointMagic);
-  const nlohmann::ordered_json saved = nlohmann::ordered_json::parse(r.GetString());
+  nlohmann::ordered_json saved;
+  try {
+    saved = nlohmann::ordered_json::parse(r.GetString());
+  } catch (const nlohmann::json::exception& e) {
+    SCAL3R_THROW() << path.string() << ": unreadable options: " << e.what();
+  }
   const nlohmann::ordered_json now = CheckpointOptions(options);
   for (const auto& [key, value] : now.items()) {
     const auto it = saved.find(key);
@@ -1013,7 +1064,7 @@ void ReadRunCheckpoint(const std::filesystem::path& path, const nlohmann::ordere
   progress->absolute = GetRigidVector(r);
   pipeline->LoadState(r, device);
   preprocessor->Load(r);
-  writer->Load(r, pipeline->online_poses(), pipeline->keyframes());
+  writer->Load(r, pipeline->online_poses());
   r.Expect("end");
   SCAL3R_THROW_CHECK(r.at_end()) << path.string() << ": bytes after the end of the checkpoint";
   SCAL3R_THROW_CHECK(pipeline->num_views() == s.views && static_cast<int64_t>(progress->absolute.size()) == s.views)
@@ -1038,6 +1089,10 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   SCAL3R_THROW_CHECK(!o.resume || std::filesystem::is_regular_file(CheckpointPath(o.out)))
       << CheckpointPath(o.out).string() << ": no checkpoint to resume from (a run with --checkpoint-every N writes "
       << "one; a run that finished its input removes it)";
+  // A new run would replace what an interrupted one can still finish: refused.
+  SCAL3R_THROW_CHECK(o.resume || !std::filesystem::exists(CheckpointPath(o.out)))
+      << CheckpointPath(o.out).string() << ": an interrupted run can go on here (the same command line and "
+      << "--resume); remove the file, or choose another --out, to start a new run";
   const Timer total;
   auto source = OpenReconstructionInput(o);
   // The live view listens before anything is loaded or written: a port in use fails first.
@@ -1099,11 +1154,15 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   };
   if (o.resume) {
     ReadRunCheckpoint(CheckpointPath(o.out), options_report, device, &progress, &pipeline, &preprocessor, &writer);
-    writer.KeepSpools(true);
     ++summary.resumes;
     const int64_t skipped = live_input ? 0 : source->Skip(summary.frames);
     SCAL3R_THROW_CHECK(live_input || skipped == summary.frames)
         << o.input.string() << ": " << skipped << " frames, but the checkpoint has done " << summary.frames;
+    writer.Resume(pipeline.online_poses(), pipeline.keyframes());
+    // What a checkpoint killed while it was written left (util/file_util.h's temporary names).
+    for (const auto& entry : std::filesystem::directory_iterator(o.out)) {
+      if (entry.path().filename().string().rfind("checkpoint.bin.tmp.", 0) == 0) std::filesystem::remove(entry.path());
+    }
     spdlog::info("resuming {} after frame {} ({} views, {} keyframes)", o.out.string(), summary.frames,
                  summary.views, pipeline.keyframes().size());
   }
@@ -1197,7 +1256,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   if (checkpointing && !resumable) {
     // The whole input is done: the checkpoint and its spools go.
     std::filesystem::remove(CheckpointPath(o.out));
-    writer.KeepSpools(false);
+    writer.RemoveSpools();
   } else if (resumable) {
     spdlog::info("{}: the run can go on with the same command line and --resume", CheckpointPath(o.out).string());
   }

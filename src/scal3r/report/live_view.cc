@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <deque>
+#include <map>
 #include <mutex>
 #include <thread>
 
@@ -176,6 +178,7 @@ bool LiveViewOptions::Check() const {
   SCAL3R_CHECK_OPTION_LE(port, 65535);
   SCAL3R_CHECK_OPTION_GT(max_points_per_keyframe, 0);
   SCAL3R_CHECK_OPTION_GE(max_history_points, 0);
+  SCAL3R_CHECK_OPTION_GE(max_history_views, 0);
   return !host.empty();
 }
 
@@ -194,7 +197,9 @@ struct LiveViewServer::Impl {
 
   mutable std::mutex mutex;
   std::condition_variable changed;
-  std::vector<Event> events;
+  std::map<size_t, Event> events;  // by id; events dropped from the history are gone
+  size_t next_id = 0;
+  std::deque<size_t> view_events;  // ids of the `view` events still held
   size_t last_poses = SIZE_MAX;
   int64_t history_points = 0;
   int64_t views = 0, keyframes = 0, points = 0, requests = 0;
@@ -206,7 +211,7 @@ struct LiveViewServer::Impl {
            const nlohmann::json* data_without_points = nullptr) {
     {
       std::lock_guard<std::mutex> lock(mutex);
-      const size_t id = events.size();
+      const size_t id = next_id++;
       auto format = [&](const nlohmann::json& d) {
         return "id: " + std::to_string(id) + "\nevent: " + type + "\ndata: " + d.dump() + "\n\n";
       };
@@ -215,15 +220,23 @@ struct LiveViewServer::Impl {
       if (data_without_points != nullptr) e.without_points = format(*data_without_points);
       e.points = points_in;
       if (type == "poses") {
-        if (last_poses != SIZE_MAX) events[last_poses].text.clear();
+        if (last_poses != SIZE_MAX) events.erase(last_poses);
         last_poses = id;
       }
-      events.push_back(std::move(e));
+      if (type == "view") {
+        view_events.push_back(id);
+        if (options.max_history_views > 0 && static_cast<int64_t>(view_events.size()) > options.max_history_views) {
+          events.erase(view_events.front());
+          view_events.pop_front();
+        }
+      }
+      events.emplace(id, std::move(e));
       history_points += points_in;
       // Past the budget: every other keyframe that still has points in the history loses them.
       if (options.max_history_points > 0 && history_points > options.max_history_points) {
         bool drop = false;
-        for (Event& old : events) {
+        for (auto& [old_id, old] : events) {
+          (void)old_id;
           if (old.points == 0 || old.text.empty()) continue;
           if (drop) {
             old.text = old.without_points;
@@ -254,7 +267,7 @@ struct LiveViewServer::Impl {
       Count();
       std::lock_guard<std::mutex> lock(mutex);
       const nlohmann::json s = {{"views", views}, {"keyframes", keyframes}, {"points", points},
-                                {"events", events.size()}, {"done", done}};
+                                {"events", next_id}, {"events_held", events.size()}, {"done", done}};
       res.set_content(s.dump(), "application/json");
     });
     server.Get("/report.html", [this](const httplib::Request&, httplib::Response& res) {
@@ -284,9 +297,10 @@ struct LiveViewServer::Impl {
           "text/event-stream",
           [this, next](size_t, httplib::DataSink& sink) {
             std::unique_lock<std::mutex> lock(mutex);
-            changed.wait_for(lock, std::chrono::seconds(2), [&] { return *next < events.size() || stopped; });
+            changed.wait_for(lock, std::chrono::seconds(2), [&] { return *next < next_id || stopped; });
             std::string chunk;
-            for (; *next < events.size(); ++*next) chunk += events[*next].text;
+            for (auto it = events.lower_bound(*next); it != events.end(); ++it) chunk += it->second.text;
+            *next = std::max(*next, next_id);
             const bool end = stopped;
             lock.unlock();
             if (chunk.empty() && !end) chunk = ": keep-alive\n\n";  // finds clients that left
@@ -445,7 +459,7 @@ void LiveViewServer::Stop(double drain_s) {
 
 int64_t LiveViewServer::events_published() const {
   std::lock_guard<std::mutex> lock(impl_->mutex);
-  return static_cast<int64_t>(impl_->events.size());
+  return static_cast<int64_t>(impl_->next_id);
 }
 
 int64_t LiveViewServer::requests_served() const {

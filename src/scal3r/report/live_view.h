@@ -12,9 +12,10 @@
 //   GET /state        JSON: views, keyframes, points, events published, done
 //   GET /report.html  the run's report once it is written (404 before)
 //
-// The history a new client replays is bounded: only the latest `poses` event is kept, and when the
-// stored keyframe points pass max_history_points every other keyframe's points are dropped from it
-// (clients already connected got them).
+// The history a new client replays is bounded: only the latest `poses` event is kept (it holds
+// every view's position), only the last max_history_views `view` events, and when the stored
+// keyframe points pass max_history_points every other keyframe's points are dropped from it
+// (clients already connected got them). What grows with a run is then one event per keyframe.
 #pragma once
 
 #include <array>
@@ -36,6 +37,7 @@ struct LiveViewOptions {
   int64_t expected_frames = 0;          // for the progress line (0: unknown)
   int64_t max_points_per_keyframe = 4000;  // each keyframe's points are subsampled evenly to this
   int64_t max_history_points = 2000000;    // keyframe points kept for clients that connect later
+  int64_t max_history_views = 10000;       // `view` events kept for them (0: all)
   std::filesystem::path report;          // served at /report.html once it exists (optional)
 
   bool Check() const;

@@ -227,13 +227,18 @@ TEST(LiveView, TheHistoryForLateClientsIsBounded) {
   LiveViewOptions o;
   o.max_history_points = 1000;
   o.max_points_per_keyframe = 100;
+  o.max_history_views = 30;
   LiveViewServer server(o);
   std::vector<Eigen::Matrix4d> poses(80, Eigen::Matrix4d::Identity());
   server.PublishPoses(poses, {0, 4});  // superseded by the run's final poses
   PublishRun(&server, 80, 100);  // 20 keyframes of 100 points
   const std::vector<Event> events = ReadStream(server.port());
-  int64_t points = 0, keyframes = 0, pose_events = 0;
+  int64_t points = 0, keyframes = 0, pose_events = 0, view_events = 0;
   for (const Event& e : events) {
+    if (e.type == "view") {
+      EXPECT_GE(e.data.at("view").get<int>(), 80 - 30);  // the last 30
+      ++view_events;
+    }
     if (e.type == "keyframe") {
       points += e.data.at("count").get<int64_t>();
       ++keyframes;
@@ -250,7 +255,10 @@ TEST(LiveView, TheHistoryForLateClientsIsBounded) {
   EXPECT_LE(points, 1000);
   EXPECT_GE(points, 400);  // thinned by halves, not emptied
   EXPECT_EQ(pose_events, 1);  // only the latest
+  EXPECT_EQ(view_events, 30);
   EXPECT_EQ(server.events_published(), 1 + 1 + 80 + 20 + 2);
+  // Ids stay those of the stream: increasing, with gaps where events left the history.
+  for (size_t i = 1; i < events.size(); ++i) EXPECT_GT(events[i].id, events[i - 1].id) << i;
 }
 
 TEST(LiveView, APortInUseIsNamed) {

@@ -138,6 +138,16 @@ class BinaryReader {
     section_ = tag;
   }
   bool at_end() const { return pos_ == data_.size(); }
+  size_t remaining() const { return data_.size() - pos_; }
+  // A stored enum, checked to be one of 0 .. count - 1.
+  template <typename E>
+  E GetEnum(int count) {
+    const E e = Get<E>();
+    SCAL3R_THROW_CHECK(static_cast<int>(e) >= 0 && static_cast<int>(e) < count)
+        << name_ << ": value " << static_cast<int>(e) << " out of range"
+        << (section_.empty() ? "" : " (section '" + section_ + "')");
+    return e;
+  }
   const std::string& name() const { return name_; }
 
  private:
