@@ -91,7 +91,9 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   }
   // 5. The view joins the buffer.
   buffer_.Append(t);
-  tokens_[t] = r.frame.camera_token;
+  // A copy: the backbone's token is a view of its whole decoder output ([1, 1 + N + K, D]), which
+  // the view would keep alive for as long as the token is held (for ever for a keyframe).
+  tokens_[t] = r.frame.camera_token.clone();
 
   // 6a. Chaining from the first non-loop reference with a pose (most recent first).
   const std::set<frame_t> loops(r.references.loop_references.begin(), r.references.loop_references.end());
@@ -271,6 +273,15 @@ void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
     buffer_.Reset();
   }
   ForgetUnreachable(t);
+}
+
+size_t OnlinePipeline::held_token_bytes() const {
+  size_t bytes = 0;
+  for (const auto& [v, token] : tokens_) {
+    (void)v;
+    bytes += token.storage().nbytes();
+  }
+  return bytes;
 }
 
 void OnlinePipeline::SaveState(BinaryWriter& w) const {

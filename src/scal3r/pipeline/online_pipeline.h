@@ -123,6 +123,7 @@ class OnlinePipeline {
   int64_t num_views() const { return next_view_; }
   // Views whose camera token is held (OnlinePipelineOptions::keep_all_state).
   size_t held_tokens() const { return tokens_.size(); }
+  size_t held_token_bytes() const;  // the memory they hold (their storages)
   size_t held_histories() const { return chain_.size() + pgo_history_.size(); }
   // Views in the pose graph (OnlinePipelineOptions::pgo_full_views); 0 without PGO.
   size_t graph_views() const { return graph_ ? graph_->estimates().size() : 0; }

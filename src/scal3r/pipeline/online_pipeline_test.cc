@@ -83,6 +83,9 @@ TEST(OnlinePipeline, ForgetsWhatNoLaterViewReadsWithTheSameResult) {
   // The buffer (3 keyframes + 2 non-keyframes + the newest), the 5 keyframes, the view itself.
   EXPECT_LE(most_held, 5u + 3u + 1u);
   EXPECT_LE(bounded.held_histories(), 2 * (5u + 3u + 1u));
+  // Each held token holds its own 16 floats (dec_embed_dim), not the decoder output it was cut from.
+  EXPECT_EQ(full.held_token_bytes(), 80u * 16u * sizeof(float));
+  EXPECT_EQ(bounded.held_token_bytes(), bounded.held_tokens() * 16u * sizeof(float));
   const std::vector<Rigid3d> pa = bounded.Finalize(), pb = full.Finalize();
   ASSERT_EQ(pa.size(), pb.size());
   for (size_t v = 0; v < pa.size(); ++v) EXPECT_EQ(pa[v].ToMatrix(), pb[v].ToMatrix()) << v;
