@@ -208,6 +208,8 @@ TEST_F(RunLive, StoppedLiveRunResumesWithTheFramesThatComeNow) {
   for (size_t i = 1; i < per_frame.size(); ++i) {
     EXPECT_GT(per_frame[i]["frame"].get<int64_t>(), per_frame[i - 1]["frame"].get<int64_t>()) << i;
   }
+  // Positions in the stream: every captured frame counts once (the dropped ones leave gaps).
+  EXPECT_LT(per_frame.back()["frame"].get<int64_t>(), s["captured_frames"].get<int64_t>());
 }
 
 TEST_F(RunLive, StreamThatCannotBeOpenedIsBadInput) {

@@ -1166,9 +1166,13 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
     spdlog::info("resuming {} after frame {} ({} views, {} keyframes)", o.out.string(), summary.frames,
                  summary.views, pipeline.keyframes().size());
   }
-  while (auto frame = source->Next()) {
-    if (live_input && o.resume) {  // a resumed live input counts on from the checkpoint's frames
-      frame->index += progress.next_index;
+  // A resumed live input counts on from the checkpoint's frames; its frame limit is the run's.
+  const int64_t live_offset = live_input ? progress.next_index : 0;
+  while (!(live_input && o.frames.max_frames > 0 && summary.frames >= o.frames.max_frames)) {
+    std::optional<SourceFrame> frame = source->Next();
+    if (!frame) break;
+    if (live_offset > 0) {
+      frame->index += live_offset;
       frame->name = "frame_" + std::to_string(frame->index);
     }
     progress.next_index = frame->index + 1;
