@@ -5,8 +5,6 @@
 // frames: the RSS at the window's end and the backend's per-frame latency (keyframe selection +
 // pose graph + loop search; the backbone's forward pass and the loop descriptor's network are not
 // the backend's) as median and p99.
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -34,19 +32,6 @@ double Quantile(std::vector<double> v, double q) {
   const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
   std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
   return v[k];
-}
-
-// Runs this binary with `args` (argv[0] included) in a child process; its exit code.
-int RunSelf(std::vector<std::string> args) {
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  SCAL3R_THROW_CHECK(posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), environ) == 0)
-      << "cannot start scal3r run";
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
 }  // namespace
@@ -86,7 +71,7 @@ int BenchSoak(const BenchSoakOptions& o) {
     std::printf("\n[%s] scal3r run ... %s\n", mode.c_str(), mode == "keep-all" ? "--keep-all-state" : "");
     std::fflush(stdout);
     const Timer timer;
-    const int code = RunSelf(args);
+    const int code = WaitForChild(SpawnSelf(args, {}, "scal3r run"));
     SCAL3R_THROW_CHECK(code == 0) << "the " << mode << " run failed (exit " << code << "; its messages are above)";
     const double seconds = timer.ElapsedSeconds();
     const nlohmann::json run = nlohmann::json::parse(ReadFileToString(out / "run.json"));

@@ -1,7 +1,5 @@
 // scal3r bench train: training steps of the relative-pose tokens (random weights, random targets)
 // per configuration, against the inference forward of the same batch measured in the same run.
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -13,6 +11,7 @@
 
 #include "scal3r/dist/process_group.h"
 #include "scal3r/exe/bench_forward.h"
+#include "scal3r/exe/command.h"
 #include "scal3r/train/trainer.h"
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/file_util.h"
@@ -37,39 +36,20 @@ int BenchTrainGroups(const BenchTrainOptions& options) {
   std::map<int, nlohmann::json> by_world;
   for (const int world : {1, options.world_size}) {
     const int port = FreeLoopbackPort();
-    std::vector<pid_t> pids;
+    std::vector<int> pids;
     for (int rank = 0; rank < world; ++rank) {
       std::vector<std::string> args = {"scal3r", "bench", "train", "--dist-worker", "--configs", options.configs,
                                        "--steps", std::to_string(options.steps), "--batch", std::to_string(options.batch),
                                        "--views", std::to_string(options.views), "--threads", std::to_string(options.threads),
                                        "--device", options.device, "--json",
                                        (tmp / ("world" + std::to_string(world) + ".json")).string()};
-      std::vector<std::string> env = {"RANK=" + std::to_string(rank), "WORLD_SIZE=" + std::to_string(world),
-                                      "LOCAL_RANK=" + std::to_string(rank), "MASTER_ADDR=127.0.0.1",
-                                      "MASTER_PORT=" + std::to_string(port)};
-      for (char** e = environ; *e != nullptr; ++e) {
-        const std::string v = *e;
-        const std::string name = v.substr(0, v.find('='));
-        if (name != "RANK" && name != "WORLD_SIZE" && name != "LOCAL_RANK" && name != "MASTER_ADDR" && name != "MASTER_PORT") {
-          env.push_back(v);
-        }
-      }
-      std::vector<char*> argv, envp;
-      for (std::string& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      for (std::string& e : env) envp.push_back(e.data());
-      envp.push_back(nullptr);
-      pid_t pid = 0;
-      SCAL3R_THROW_CHECK(posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), envp.data()) == 0)
-          << "cannot start a rank of bench train";
-      pids.push_back(pid);
+      const std::vector<std::string> env = {"RANK=" + std::to_string(rank), "WORLD_SIZE=" + std::to_string(world),
+                                            "LOCAL_RANK=" + std::to_string(rank), "MASTER_ADDR=127.0.0.1",
+                                            "MASTER_PORT=" + std::to_string(port)};
+      pids.push_back(SpawnSelf(args, env, "a rank of bench train"));
     }
     bool ok = true;
-    for (const pid_t pid : pids) {
-      int status = 0;
-      waitpid(pid, &status, 0);
-      ok = ok && WIFEXITED(status) && WEXITSTATUS(status) == 0;
-    }
+    for (const int pid : pids) ok = WaitForChild(pid) == 0 && ok;
     SCAL3R_THROW_CHECK(ok) << "a rank of the " << world << "-process group failed (its messages are above)";
     by_world[world] = nlohmann::json::parse(ReadFileToString(tmp / ("world" + std::to_string(world) + ".json")));
   }

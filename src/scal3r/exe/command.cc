@@ -1,5 +1,7 @@
 #include "scal3r/exe/command.h"
 
+#include <spawn.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -36,6 +38,32 @@ void ProgressLine::Update(int64_t done, int64_t total) {
   std::fprintf(stderr, "%s[%s] %lld/%lld  %.2f frames/s  ETA %s%s", tty_ ? "\r" : "", what_.c_str(),
                static_cast<long long>(done), static_cast<long long>(total), rate, eta, tty_ && !last ? "   " : "\n");
   std::fflush(stderr);
+}
+
+int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what) {
+  std::vector<std::string> environment = env;
+  for (char** e = environ; *e != nullptr; ++e) {
+    const std::string entry = *e;
+    const std::string name = entry.substr(0, entry.find('=') + 1);
+    bool replaced = false;
+    for (const std::string& x : env) replaced = replaced || x.rfind(name, 0) == 0;
+    if (!replaced) environment.push_back(entry);
+  }
+  std::vector<char*> argv, envp;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  for (std::string& e : environment) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  pid_t pid = 0;
+  SCAL3R_THROW_CHECK(posix_spawn(&pid, "/proc/self/exe", nullptr, nullptr, argv.data(), envp.data()) == 0)
+      << "cannot start " << what;
+  return static_cast<int>(pid);
+}
+
+int WaitForChild(int pid) {
+  int status = 0;
+  ::waitpid(static_cast<pid_t>(pid), &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
 int RunGuarded(const std::function<int()>& body) {

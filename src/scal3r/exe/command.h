@@ -9,6 +9,7 @@
 #include <functional>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -58,6 +59,13 @@ class ProgressLine {
   int64_t updates_ = 0;
   std::chrono::steady_clock::time_point start_;
 };
+
+// Starts this binary (/proc/self/exe) with `args` (argv[0] included) in a child process; its
+// environment is this one's, with `env` ("NAME=value") replacing entries of the same name.
+// Throws scal3r::Error naming `what` when it cannot start. WaitForChild: its exit code (128 +
+// the signal when it was killed).
+int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what);
+int WaitForChild(int pid);
 
 // Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line
 // "error: ..." message, any other exception -> 1.

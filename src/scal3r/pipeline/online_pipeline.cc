@@ -205,7 +205,12 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
   buffer_.Prune(keyframes_);
   last_pruned_ = buffer_.indices();
   r.state_committed = update && (!gate_ || r.keyframe.is_keyframe);
-  if (r.state_committed) {
+  EndView(t, r.state_committed, reset);
+  return r;
+}
+
+void OnlinePipeline::EndView(frame_t t, bool commit, bool reset) {
+  if (commit) {
     backbone_->Commit();
   } else {
     backbone_->Discard();
@@ -215,7 +220,6 @@ ViewResult OnlinePipeline::ProcessView(const torch::Tensor& image, bool reset, b
     buffer_.Reset();
   }
   ForgetUnreachable(t);
-  return r;
 }
 
 void OnlinePipeline::ForgetUnreachable(frame_t t) {
@@ -267,12 +271,7 @@ void OnlinePipeline::DropView(frame_t t, bool reset, ViewResult* r) {
   }
   r->world_from_cam = pgo_history_.at(t);
   online_.push_back(r->world_from_cam);
-  backbone_->Discard();
-  if (reset) {
-    backbone_->Reset();
-    buffer_.Reset();
-  }
-  ForgetUnreachable(t);
+  EndView(t, /*commit=*/false, reset);
 }
 
 size_t OnlinePipeline::held_token_bytes() const {

@@ -132,7 +132,10 @@ class OnlinePipeline {
  private:
   // The rest of ProcessView for a view with a non-finite output (ViewResult::non_finite).
   void DropView(frame_t t, bool reset, ViewResult* r);
-  // The end of every view: forgets what no later view can read (keep_all_state false).
+  // The end of every view (steps 8-9 and forgetting): the state written or dropped, the reset,
+  // then ForgetUnreachable.
+  void EndView(frame_t t, bool commit, bool reset);
+  // Forgets what no later view can read (keep_all_state false).
   void ForgetUnreachable(frame_t t);
 
   OnlinePipelineOptions options_;
