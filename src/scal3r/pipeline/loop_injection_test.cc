@@ -8,6 +8,7 @@
 
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/pipeline/online_pipeline.h"
+#include "scal3r/pipeline/salad_fixture_testing.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
@@ -21,19 +22,14 @@ TEST(LoopInjection, RevisitBecomesAReference) {
   torch::set_num_threads(2);
   torch::manual_seed(9);
   nn::LoadedCut3r model = nn::LoadCut3r(cut3r);
-  nn::LoopDescriptorLoadOptions lo;
-  lo.num_heads = 4;  // salad_tiny/config.json: backbone.num_heads
-  nn::LoopDescriptorModel loop_model = nn::LoadLoopDescriptorModel(salad / "dino_salad.ckpt", salad / "backbone.pth", lo);
   OnlinePipelineOptions options;
+  nn::LoopDescriptorModel loop_model = testing::LoadSaladFixture(salad, &options);
   options.keyframes.num_init_frames = 2;
   options.keyframes.overlap_threshold = 1e-12;  // every confident view is a keyframe
   options.keyframes.min_confidence = 1.0;
-  options.enable_loop_closure = true;
   options.loop.temporal_gap = 4;
   options.loop.similarity_threshold = 0.99;
   options.loop.nms_window = 1;
-  options.loop.index.dimension = 152;  // the tiny SALAD's descriptor length
-  options.descriptor_size = 70;
   OnlinePipeline pipeline(model.model, options, 12, loop_model);
   std::vector<torch::Tensor> frames;
   for (int i = 0; i < 8; ++i) frames.push_back(torch::rand({1, 3, 64, 96}) * 2 - 1);

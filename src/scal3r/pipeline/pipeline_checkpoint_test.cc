@@ -13,6 +13,7 @@
 #include "scal3r/nn/cut3r_loader.h"
 #include "scal3r/nn/stream3r_loader.h"
 #include "scal3r/pipeline/online_pipeline.h"
+#include "scal3r/pipeline/salad_fixture_testing.h"
 #include "scal3r/util/testing.h"
 
 namespace scal3r {
@@ -105,16 +106,11 @@ TEST(PipelineCheckpoint, Cut3rWithLoopClosureGoesOnBitForBit) {
   SCAL3R_SKIP_IF_MISSING(salad / "dino_salad.ckpt");
   torch::set_num_threads(2);
   nn::LoadedCut3r model = nn::LoadCut3r(cut3r);
-  nn::LoopDescriptorLoadOptions lo;
-  lo.num_heads = 4;  // salad_tiny/config.json: backbone.num_heads
-  nn::LoopDescriptorModel loop_model = nn::LoadLoopDescriptorModel(salad / "dino_salad.ckpt", salad / "backbone.pth", lo);
   OnlinePipelineOptions options = Options();
-  options.enable_loop_closure = true;
+  nn::LoopDescriptorModel loop_model = testing::LoadSaladFixture(salad, &options);
   options.loop.temporal_gap = 3;
   options.loop.similarity_threshold = 0.99;
   options.loop.nms_window = 1;
-  options.loop.index.dimension = 152;  // the tiny SALAD's descriptor length
-  options.descriptor_size = 70;
   const auto make = [&] { return std::make_unique<OnlinePipeline>(model.model, options, kViews, loop_model); };
   int loops = 0;
   ExpectResumedRunIsIdentical(make, Frames(64, 96), 19, 33, &loops);
