@@ -25,6 +25,15 @@ struct PoseGraphOptimizerOptions {
   double initial_lambda = 1e-4;
   // Problems with at most this many variable nodes use dense Cholesky. >= 0.
   int dense_max_nodes = 60;
+  // Threads for the linearisation and the cost of large problems (>= 2048 factors: two fixed
+  // parts, the second on a helper thread when this is >= 2). The result is the same for any
+  // value. >= 1.
+  int num_threads = 2;
+  // Outlier rejection after convergence: factors (not priors) whose whitened residual norm is
+  // above this are left out and the problem is solved again from there, up to rejection_rounds
+  // times (until no factor is above). 0: off (the reference: Huber only). >= 0.
+  double reject_above = 0.0;
+  int rejection_rounds = 2;  // >= 0
 
   bool Check() const;
 };
@@ -34,6 +43,7 @@ struct PoseGraphOptimizerSummary {
   double final_cost = 0.0;    // ... after
   int iterations = 0;         // linear solves (accepted and rejected steps)
   int successful_steps = 0;
+  int rejected_factors = 0;   // left out by the outlier rejection (reject_above)
   bool converged = false;     // a tolerance was met (not the iteration limit)
   double seconds = 0.0;
   // Where the seconds went: the pattern, its symbolic analysis and the per-factor offsets

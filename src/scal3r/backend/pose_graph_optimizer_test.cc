@@ -55,6 +55,130 @@ TEST(PoseGraphOptimizer, RecoversExactGraph) {
   }
 }
 
+// LoopGraph's factors made harder: Huber on every third, a full (upper-triangular) square-root
+// information on every fifth, and every fiftieth a gross outlier.
+PoseGraph Harder(const PoseGraph& graph, std::mt19937& rng) {
+  PoseGraph out;
+  for (const auto& [id, x] : graph.nodes()) out.SetNode(id, x);
+  size_t k = 0;
+  for (PoseGraphFactor f : graph.factors()) {
+    if (k % 3 == 0) f.robust = RobustKernel::Huber();
+    if (k % 5 == 0) {
+      Matrix6d W = f.sqrt_information;
+      for (int r = 0; r < 6; ++r) {
+        for (int c = r + 1; c < 6; ++c) W(r, c) = 2.0 * std::uniform_real_distribution<double>(-1.0, 1.0)(rng);
+      }
+      f.sqrt_information = W;
+    }
+    if (k % 50 == 0) {
+      f.measured = f.measured * Rigid3d::Exp(testing::RandomTangent<Rigid3d>(rng, 1.0));
+      f.robust = RobustKernel::Huber();
+    }
+    out.AddFactor(f);
+    ++k;
+  }
+  return out;
+}
+
+// Solves a copy of `start` (node 0 fixed) into *solved.
+PoseGraphOptimizerSummary SolveCopy(const PoseGraph& start, const PoseGraphOptimizerOptions& options,
+                                    PoseGraph* solved) {
+  *solved = start;
+  return PoseGraphOptimizer(options).Optimize(solved, {0});
+}
+
+TEST(PoseGraphOptimizer, SparseAndDensePathsAgree) {
+  // The sparse path assembles the normal equations in a block ordering of its own (blocks
+  // stored transposed where the order swaps them): it must solve the same problem as the dense
+  // one, step for step.
+  std::mt19937 rng(26);
+  std::vector<Rigid3d> truth;
+  const PoseGraph start = Harder(LoopGraph(rng, 150, 0.02, &truth), rng);
+  PoseGraphOptimizerOptions sparse_options;
+  sparse_options.max_iterations = 8;
+  sparse_options.dense_max_nodes = 0;
+  PoseGraphOptimizerOptions dense_options = sparse_options;
+  dense_options.dense_max_nodes = 1000;
+  PoseGraph sparse, dense;
+  const PoseGraphOptimizerSummary s = SolveCopy(start, sparse_options, &sparse);
+  const PoseGraphOptimizerSummary d = SolveCopy(start, dense_options, &dense);
+  ASSERT_EQ(s.cost_history.size(), d.cost_history.size());
+  EXPECT_LT(s.final_cost, 0.5 * s.initial_cost);
+  for (size_t k = 0; k < s.cost_history.size(); ++k) {
+    EXPECT_NEAR(s.cost_history[k], d.cost_history[k], 1e-9 * d.cost_history[k]) << "iteration " << k;
+  }
+  for (const auto& [id, x] : dense.nodes()) EXPECT_THAT(sparse.node(id), LieGroupNear(x, 1e-7)) << id;
+}
+
+TEST(PoseGraphOptimizer, LargeProblemsGiveTheSameResultOnOneOrTwoThreads) {
+  // >= 2048 factors: linearised and costed in two fixed parts, so the thread count changes no bit.
+  std::mt19937 rng(27);
+  std::vector<Rigid3d> truth;
+  const PoseGraph start = Harder(LoopGraph(rng, 1600, 0.02, &truth), rng);
+  ASSERT_GE(start.factors().size(), 2048u);
+  PoseGraphOptimizerOptions one_thread;
+  one_thread.max_iterations = 6;
+  one_thread.num_threads = 1;
+  PoseGraphOptimizerOptions two_threads = one_thread;
+  two_threads.num_threads = 2;
+  PoseGraph one, two;
+  const PoseGraphOptimizerSummary s1 = SolveCopy(start, one_thread, &one);
+  const PoseGraphOptimizerSummary s2 = SolveCopy(start, two_threads, &two);
+  EXPECT_EQ(s1.cost_history, s2.cost_history);
+  EXPECT_LT(s1.final_cost, 0.5 * s1.initial_cost);
+  for (const auto& [id, x] : one.nodes()) {
+    ASSERT_EQ(x.ToMatrix(), two.node(id).ToMatrix()) << "node " << id;
+  }
+  // The cost the two parts sum is the graph's cost.
+  EXPECT_NEAR(s1.final_cost, one.Cost(), 1e-9 * s1.final_cost);
+}
+
+TEST(PoseGraphOptimizer, RejectionLeavesOutTheGrossOutliers) {
+  // A chain with edges to the 4 previous poses, exact except three gross outliers, Huber on every
+  // factor: Huber alone is pulled off the truth; rejecting what stays above its threshold after
+  // convergence leaves out exactly the three and recovers the truth.
+  std::mt19937 rng(28);
+  std::vector<Rigid3d> truth;
+  Rigid3d pose;
+  PoseGraph start;
+  for (int i = 0; i < 60; ++i) {
+    truth.push_back(pose);
+    start.SetNode(i, pose * Rigid3d::Exp(i == 0 ? Vector6d::Zero() : testing::RandomTangent<Rigid3d>(rng, 0.05)));
+    pose = pose * Rigid3d::Exp(testing::RandomTangent<Rigid3d>(rng, 0.3));
+  }
+  int k = 0;
+  for (int b = 1; b < 60; ++b) {
+    for (int a = std::max(0, b - 4); a < b; ++a, ++k) {
+      PoseGraphFactor f;
+      f.a = a;
+      f.b = b;
+      f.measured = truth[static_cast<size_t>(a)].Between(truth[static_cast<size_t>(b)]);
+      if (k == 20 || k == 101 || k == 180) {
+        f.measured = f.measured * Rigid3d(SO3d::Exp(Eigen::Vector3d(0.3, -0.2, 0.1)), Eigen::Vector3d(2.0, -1.0, 0.5));
+      }
+      f.sqrt_information = PoseGraphFactor::SqrtInformationFromSigmas(Vector6d::Constant(0.1));
+      f.robust = RobustKernel::Huber();
+      start.AddFactor(f);
+    }
+  }
+  PoseGraphOptimizerOptions huber;
+  PoseGraphOptimizerOptions rejecting = huber;
+  rejecting.reject_above = RobustKernel::Huber().k;
+  PoseGraph huber_only, rejected;
+  const PoseGraphOptimizerSummary h = SolveCopy(start, huber, &huber_only);
+  const PoseGraphOptimizerSummary r = SolveCopy(start, rejecting, &rejected);
+  EXPECT_EQ(h.rejected_factors, 0);
+  EXPECT_EQ(r.rejected_factors, 3);
+  EXPECT_TRUE(r.converged) << r.message;
+  EXPECT_LT(r.final_cost, 1e-10);  // the factors kept are exact
+  double huber_error = 0.0;
+  for (int i = 0; i < 60; ++i) {
+    EXPECT_THAT(rejected.node(i), LieGroupNear(truth[static_cast<size_t>(i)], 1e-6)) << i;
+    huber_error = std::max(huber_error, (huber_only.node(i).translation() - truth[static_cast<size_t>(i)].translation()).norm());
+  }
+  EXPECT_GT(huber_error, 1e-3);
+}
+
 TEST(PoseGraphOptimizer, NoisyGraphReachesAStationaryPoint) {
   std::mt19937 rng(24);
   std::vector<Rigid3d> truth;

@@ -12,6 +12,7 @@
 #include "scal3r/io/g2o_io.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
 
 namespace scal3r {
 
@@ -30,6 +31,7 @@ int RunPgo(int argc, char** argv) {
       ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   return RunGuarded([&] {
+    SetOpenBlasThreads(1);  // the solver's BLAS calls are too small for OpenBLAS's threads
     const G2oGraph g2o = ReadG2o(g2o_path);
     PoseGraph graph = PoseGraphFromG2o(g2o, G2oPoseGraphOptions());
     PoseGraphOptimizerOptions options;

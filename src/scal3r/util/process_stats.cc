@@ -1,5 +1,7 @@
 #include "scal3r/util/process_stats.h"
 
+#include <dlfcn.h>
+
 #include <fstream>
 #include <string>
 
@@ -22,5 +24,16 @@ int64_t StatusField(const std::string& field) {
 
 int64_t CurrentRssBytes() { return StatusField("VmRSS"); }
 int64_t PeakRssBytes() { return StatusField("VmHWM"); }
+
+int SetOpenBlasThreads(int threads) {
+  using Setter = void (*)(int);
+  using Getter = int (*)();
+  const auto set = reinterpret_cast<Setter>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  const auto get = reinterpret_cast<Getter>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  if (set == nullptr || get == nullptr) return -1;
+  const int previous = get();
+  set(threads);
+  return previous;
+}
 
 }  // namespace scal3r

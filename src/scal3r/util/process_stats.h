@@ -1,4 +1,4 @@
-// Process memory and a monotonic timer, for benchmarks and reports (Linux /proc).
+// Process memory, a monotonic timer and the BLAS thread count, for benchmarks and reports (Linux).
 #pragma once
 
 #include <chrono>
@@ -10,6 +10,13 @@ namespace scal3r {
 int64_t CurrentRssBytes();
 // Peak resident set size of the process so far (VmHWM), in bytes; 0 if unavailable.
 int64_t PeakRssBytes();
+
+// Sets OpenBLAS's thread count for the whole process (it has no per-thread setting) and returns
+// the previous one; -1 (and nothing changes) when the process's BLAS is not OpenBLAS. For
+// processes whose only BLAS user is the pose-graph solver (scal3r pgo, bench pgo): CHOLMOD's
+// supernodal factorisation calls BLAS on blocks so small that OpenBLAS's helper threads only
+// spin (measured: 71 vs 62 ms per factorisation, and the other core busy).
+int SetOpenBlasThreads(int threads);
 
 // Seconds since construction (steady clock).
 class Timer {
