@@ -21,6 +21,15 @@ PoseGraphOptimizerOptions OnlinePoseGraphOptions::GlobalDefaults() {
   PoseGraphOptimizerOptions o;
   o.max_iterations = 15;
   o.function_tolerance = 1e-6;
+  // In the background, beside the forward pass: one thread (Finalize, when the frames are done,
+  // takes two).
+  o.num_threads = 1;
+  return o;
+}
+
+PoseGraphOptimizerOptions OnlinePoseGraphOptions::FinalizeDefaults() {
+  PoseGraphOptimizerOptions o;
+  o.function_tolerance = 1e-8;
   return o;
 }
 
@@ -74,7 +83,6 @@ void OnlinePoseGraph::DistributeLoopCorrection(const PoseGraphFactor& loop) {
     Rigid3d& x = values_.at(order_[i]);
     x = Rigid3d::Exp(alpha * xi) * x;
   }
-  ++generation_;
 }
 
 size_t OnlinePoseGraph::FirstAfter(size_t position) const {
@@ -186,6 +194,16 @@ void OnlinePoseGraph::ApplyResult(Result result) {
     const auto v = values_.find(id);
     if (v != values_.end()) v->second = x;  // (a node retired since follows its anchor)
   }
+  // Loops corrected after the solve took its snapshot: the solve did not see them, so their
+  // correction is spread again over the solved values (a loop whose end has left is skipped).
+  // Entries up to this solve's generation are never needed again: a later result comes from a
+  // snapshot taken no earlier than this one's.
+  while (!loop_log_.empty() && loop_log_.front().first <= result.generation) loop_log_.pop_front();
+  if (options_.distribute_loop_corrections) {
+    for (const auto& [generation, loop] : loop_log_) {
+      if (values_.count(loop.a) && values_.count(loop.b)) DistributeLoopCorrection(loop);
+    }
+  }
   ++globals_applied_;
 }
 
@@ -226,13 +244,12 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       std::lock_guard<std::mutex> lock(mutex_);
       result.swap(result_);
     }
-    // A solve that started before the latest loop correction would undo it: drop it (a newer
-    // one is scheduled below).
-    if (result.has_value() && result->generation == generation_) {
+    // A solve that started before the latest loop correction lands too: ApplyResult spreads
+    // the loops it did not see again over its values, and a newer solve is scheduled below.
+    if (result.has_value()) {
+      if (result->generation != generation_) want_global_ = true;
       ApplyResult(std::move(*result));
       out.global_applied = true;
-    } else if (result.has_value()) {
-      want_global_ = true;
     }
   }
   // Nodes leave (Retire) while no solve reads the factors.
@@ -273,8 +290,10 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
     AddFactor(WeakPrior(id, initial));
     ++out.factors_added;
   }
-  if (options_.distribute_loop_corrections) {
-    for (const PoseGraphFactor* loop : new_loops_) DistributeLoopCorrection(*loop);
+  for (const PoseGraphFactor* loop : new_loops_) {
+    if (options_.distribute_loop_corrections) DistributeLoopCorrection(*loop);
+    ++generation_;
+    if (options_.background) loop_log_.emplace_back(generation_, *loop);
   }
   new_loops_.clear();
 
@@ -355,7 +374,7 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
       Result result = std::move(*result_);
       result_.reset();
       lock.unlock();
-      if (result.generation == generation_) ApplyResult(std::move(result));
+      ApplyResult(std::move(result));
     }
   }
   ApplyRetirements();
@@ -444,6 +463,11 @@ void OnlinePoseGraph::Save(BinaryWriter& w) {
     w.Put(pending->last_node);
     w.Put<int32_t>(pending->generation);
   }
+  w.Put<uint64_t>(loop_log_.size());
+  for (const auto& [generation, loop] : loop_log_) {
+    w.Put<int32_t>(generation);
+    PutFactor(w, loop);
+  }
 }
 
 void OnlinePoseGraph::Load(BinaryReader& r) {
@@ -490,6 +514,11 @@ void OnlinePoseGraph::Load(BinaryReader& r) {
       std::lock_guard<std::mutex> lock(mutex_);
       result_ = std::move(pending);
     }
+  }
+  const uint64_t logged = r.GetCount(sizeof(int32_t));
+  for (uint64_t i = 0; i < logged; ++i) {
+    const int32_t generation = r.Get<int32_t>();
+    loop_log_.emplace_back(generation, GetFactor(r));
   }
 }
 

@@ -5,9 +5,9 @@
 // Per update the cost is bounded: a Levenberg-Marquardt solve over a window of the most recent
 // nodes (older nodes held at their estimates). Global consistency comes from full solves in a
 // background thread, scheduled after loop edges (and every `global_every` updates); their result is
-// applied at the start of a later update, and nodes added meanwhile are moved along with the
-// correction of the last node the solve saw. Finalize() waits for the worker and solves the whole
-// graph to convergence.
+// applied at the start of a later update, nodes added meanwhile are moved along with the
+// correction of the last node the solve saw, and loops that arrived meanwhile are spread again
+// over the result. Finalize() waits for the worker and solves the whole graph to convergence.
 #pragma once
 
 #include <condition_variable>
@@ -44,11 +44,15 @@ struct OnlinePoseGraphOptions {
   bool weak_prior_for_isolated_nodes = true;
   PoseGraphOptimizerOptions window = WindowDefaults();
   PoseGraphOptimizerOptions global = GlobalDefaults();
-  PoseGraphOptimizerOptions finalize;  // to convergence
+  PoseGraphOptimizerOptions finalize = FinalizeDefaults();  // to convergence
 
   bool Check() const;
   static PoseGraphOptimizerOptions WindowDefaults();
   static PoseGraphOptimizerOptions GlobalDefaults();
+  // To convergence: up to 100 iterations, stopping when a step lowers the cost by less than 1e-8
+  // of it. IRLS with Huber converges linearly; with a contraction of at most 0.99 per step the cost
+  // is then within 1e-6 of the optimum (on the bench pgo stream: 0.95, ~2e-7).
+  static PoseGraphOptimizerOptions FinalizeDefaults();
 };
 
 struct OnlineUpdateResult {
@@ -149,8 +153,11 @@ class OnlinePoseGraph {
   bool want_global_ = false;
   int updates_since_global_ = 0;
   int globals_applied_ = 0;
-  int generation_ = 0;
+  int generation_ = 0;  // loop corrections applied so far
   std::vector<const PoseGraphFactor*> new_loops_;
+  // Background mode: each loop corrected, with the generation it made, until no solve can have
+  // missed it (ApplyResult spreads the ones a solve missed again).
+  std::deque<std::pair<int, PoseGraphFactor>> loop_log_;
 
   std::mutex mutex_;
   std::condition_variable cv_;

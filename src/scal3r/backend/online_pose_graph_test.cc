@@ -2,6 +2,7 @@
 
 #include <random>
 #include <sstream>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -89,6 +90,37 @@ void RunStream(bool background) {
 
 TEST(OnlinePoseGraph, SynchronousGlobalSolves) { RunStream(false); }
 TEST(OnlinePoseGraph, BackgroundGlobalSolves) { RunStream(true); }
+
+TEST(OnlinePoseGraph, EveryBackgroundSolveLandsWhileLoopsKeepArriving) {
+  // Loop edges every 5 frames on the second lap, an update every millisecond, far more often than
+  // a global solve of ~5,000 factors takes: most solves finish after a newer loop. Each still lands
+  // (the loops it missed spread again over its result), none is dropped.
+  const int n = 1200;
+  const Stream s = MakeStream(n, 43);
+  OnlinePoseGraphOptions options;
+  options.loop_gap = 20;
+  OnlinePoseGraph online(options);
+  int scheduled = 0, applied_during = 0;
+  double online_error = 0.0, chain_error = 0.0;
+  Rigid3d chain = s.truth[0];
+  for (int t = 0; t < n; ++t) {
+    const Rigid3d step = t == 0 ? Rigid3d() : s.measured_step[static_cast<size_t>(t)].Inverse();
+    const Rigid3d initial = t == 0 ? s.truth[0] : online.Estimate(t - 1) * step;
+    if (t > 0) chain = chain * step;
+    const OnlineUpdateResult r = online.Update(t, initial, s.factors[static_cast<size_t>(t)]);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    scheduled += r.global_scheduled ? 1 : 0;
+    applied_during += r.global_applied ? 1 : 0;
+    online_error += (online.Estimate(t).translation() - s.truth[static_cast<size_t>(t)].translation()).norm();
+    chain_error += (chain.translation() - s.truth[static_cast<size_t>(t)].translation()).norm();
+  }
+  EXPECT_GE(scheduled, 3);
+  EXPECT_GE(applied_during, scheduled - 1);  // all but the one still running
+  EXPECT_LT(online_error, 0.5 * chain_error);
+  online.Finalize();
+  EXPECT_EQ(online.num_global_solves_applied(), scheduled);
+  EXPECT_LT(MeanError(online.estimates(), s), 0.5);
+}
 
 TEST(OnlinePoseGraph, QueuesFactorsAndAddsWeakPriors) {
   OnlinePoseGraphOptions options;

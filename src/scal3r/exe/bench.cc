@@ -193,6 +193,15 @@ int RunBench(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   pgo->add_option("--json", pgo_options.json, "Write the figures as JSON");
   pgo->add_flag("--skip-stream", pgo_options.skip_stream, "Only the g2o graphs (ours vs Ceres)");
+  pgo->add_option("--robustness", pgo_options.robustness_rates,
+                  "Robustness curve: the stream again at these gross-outlier rates (comma-separated, e.g. "
+                  "0,0.03,0.1,0.2), each without and with --false-loops wrong loop closures; online and final ATE")
+      ->delimiter(',')->check(CLI::Range(0.0, 0.99));
+  pgo->add_option("--reject-above", pgo_options.reject_above, "Also finalise each pass with outlier rejection: "
+                  "factors whose whitened residual norm is above this are left out and the graph solved again "
+                  "(0: off; e.g. 4.74, the 99.9 % chi-square bound of 6 dof)")->check(CLI::NonNegativeNumber);
+  pgo->add_option("--false-loops", pgo_options.false_loops, "Wrong loop closures injected in the robustness curve's "
+                  "second row per rate (0: none)")->check(CLI::NonNegativeNumber)->capture_default_str();
   BenchLoopOptions loop_options;
   loop_options.threads = forward_options.threads;
   CLI::App* loop = app.add_subcommand(

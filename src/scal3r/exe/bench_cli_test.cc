@@ -85,6 +85,44 @@ TEST(BenchCli, PgoPacedWithSmootherYardstick) {
   std::filesystem::remove_all(dir);
 }
 
+// The robustness curve on a short KITTI stream: each outlier rate without and with false loops,
+// and with outlier rejection, which on this stretch leaves out the false loops and most outliers.
+TEST(BenchCli, PgoRobustnessCurve) {
+  const auto gt = testing::DataDir("SCAL3R_TRAJECTORY_DATA", "data/trajectories") / "KITTI_00_gt.txt";
+  SCAL3R_SKIP_IF_MISSING(gt);
+  const auto dir = testing::MakeTempDir("bench_cli_pgo");
+  const testing::CliResult r = testing::RunScal3r(
+      {"bench", "pgo", "--gt", gt.string(), "--posegraphs", "", "--no-ceres-stream", "--max-frames", "400",
+       "--robustness", "0,0.1", "--false-loops", "2", "--reject-above", "1.345", "--json", (dir / "p.json").string()},
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "p.json"));
+  const auto& rows = j["robustness"];
+  ASSERT_EQ(rows.size(), 4u);
+  for (size_t k = 0; k < 4; ++k) {
+    const auto& row = rows[k];
+    EXPECT_EQ(row["outlier_rate"].get<double>(), k < 2 ? 0.0 : 0.1);
+    EXPECT_EQ(row["false_loops"].get<int>(), k % 2 == 0 ? 0 : 2);
+    if (k < 2) EXPECT_EQ(row["outlier_edges"].get<int>(), 0);
+    if (k >= 2) EXPECT_GT(row["outlier_edges"].get<int>(), 300);  // ~10 % of ~4,400 edges
+    for (const char* key : {"ate_chain_m", "ate_online_m", "ate_final_m", "ate_final_rejection_m"}) {
+      EXPECT_TRUE(std::isfinite(row[key].get<double>()) && row[key].get<double>() > 0.0) << key << " row " << k;
+    }
+  }
+  // The clean stream: nothing to reject, the same result.
+  EXPECT_EQ(rows[0]["rejected_factors"].get<int>(), 0);
+  EXPECT_NEAR(rows[0]["ate_final_rejection_m"].get<double>(), rows[0]["ate_final_m"].get<double>(), 1e-6);
+  // False loops bend the trajectory; rejection leaves them out.
+  for (const size_t k : {1u, 3u}) {
+    EXPECT_GT(rows[k]["ate_final_m"].get<double>(), 5.0 * rows[0]["ate_final_m"].get<double>()) << k;
+    EXPECT_LT(rows[k]["ate_final_rejection_m"].get<double>(), 2.0 * rows[0]["ate_final_m"].get<double>()) << k;
+  }
+  EXPECT_GT(rows[2]["rejected_factors"].get<int>(), 300);
+  EXPECT_LT(rows[2]["ate_final_rejection_m"].get<double>(), rows[2]["ate_final_m"].get<double>());
+  EXPECT_NE(r.out.find("robustness"), std::string::npos) << r.out;
+  std::filesystem::remove_all(dir);
+}
+
 // bench soak on a short rendered sequence (the embedded model): both memory modes, each in its own
 // process, windows with RSS and backend latency, the runs' folders kept with --out; bad windows.
 TEST(BenchCli, SoakBothModes) {

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <optional>
 #include <random>
 #include <set>
 #include <thread>
@@ -124,6 +125,37 @@ std::vector<Arrival> GenerateStream(const std::vector<Rigid3d>& gt, const BenchP
     }
   }
   return arrivals;
+}
+
+// Adds `count` wrong loop closures: at random frames (after the first loop_min_gap), a loop edge
+// to a random earlier frame at least 50 m away in the ground truth, with a measurement that the
+// loop check accepts (up to 30 degrees, up to 10 m) but that has nothing to do with the truth.
+// Its own random stream, so the rest of the stream is unchanged.
+int InjectFalseLoops(const std::vector<Rigid3d>& gt, const BenchPgoOptions& o, int count,
+                     std::vector<Arrival>* arrivals) {
+  std::mt19937 rng(o.seed ^ 0x5bd1e995u);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  int injected = 0;
+  for (int attempt = 0; injected < count && attempt < 1000 * count; ++attempt) {
+    const size_t v = static_cast<size_t>(uniform(rng) * static_cast<double>(arrivals->size()));
+    Arrival& a = (*arrivals)[std::min(v, arrivals->size() - 1)];
+    if (a.duplicate || a.gt_index < o.loop_min_gap) continue;
+    const int j = static_cast<int>(uniform(rng) * (a.gt_index - o.loop_min_gap));
+    if ((gt[static_cast<size_t>(j)].translation() - gt[static_cast<size_t>(a.gt_index)].translation()).norm() < 50.0) {
+      continue;
+    }
+    const Eigen::Vector3d axis = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d dir = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Rigid3d wrong(SO3d::Exp(axis * DegToRad(30.0) * uniform(rng)), dir * (10.0 * uniform(rng)));
+    if (auto loop = LoopFactor(j, a.gt_index, wrong)) {
+      loop->a = j;
+      loop->b = a.id;
+      a.factors.push_back(*loop);
+      ++injected;
+    }
+  }
+  return injected;
 }
 
 G2oGraph ToG2o(const std::vector<Arrival>& arrivals, const std::map<node_t, Rigid3d>& initial) {
@@ -247,7 +279,7 @@ SmootherSamples ExactIncrementalSmoother(const std::vector<Arrival>& arrivals, c
 // as they would; 0: as fast as it goes (no solve has time to land).
 nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std::vector<Rigid3d>& gt,
                                  const BenchPgoOptions& o, double fps, const SmootherSamples* smoother,
-                                 int num_loops, int num_outliers) {
+                                 int num_loops, int num_outliers, bool batch_reference = true) {
   OnlinePoseGraph online{OnlinePoseGraphOptions()};
   std::map<node_t, Rigid3d> initial, online_at_time, chain;
   std::vector<double> update_ms;
@@ -273,11 +305,23 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
   }
   const double stream_s = total.ElapsedSeconds();
   const int solves_during_stream = online.num_global_solves_applied();
+  std::optional<PoseGraph> before_finalize;
+  if (o.reject_above > 0.0) before_finalize = online.ToPoseGraph();
   const Timer finalize_timer;
   const PoseGraphOptimizerSummary final_summary = online.Finalize();
   const double finalize_s = finalize_timer.ElapsedSeconds();
 
   nlohmann::ordered_json j;
+  if (before_finalize) {
+    // The same Finalize with outlier rejection, on a copy of the graph as Finalize found it.
+    PoseGraphOptimizerOptions ro = OnlinePoseGraphOptions::FinalizeDefaults();
+    ro.reject_above = o.reject_above;
+    const Timer rejection_timer;
+    const PoseGraphOptimizerSummary rs = PoseGraphOptimizer(ro).Optimize(&*before_finalize, {arrivals.front().id});
+    j["rejection_finalize_s"] = rejection_timer.ElapsedSeconds();
+    j["rejected_factors"] = rs.rejected_factors;
+    if (!gt.empty()) j["ate_final_rejection_m"] = Ate(arrivals, before_finalize->nodes(), gt);
+  }
   j["fps"] = fps;
   j["frames"] = arrivals.size();
   j["edges"] = edges;
@@ -294,7 +338,7 @@ nlohmann::ordered_json RunStream(const std::vector<Arrival>& arrivals, const std
   j["global_solves_applied"] = solves_during_stream;
   j["loop_edges"] = num_loops;
   j["outlier_edges"] = num_outliers;
-  if (fps == 0.0) {
+  if (fps == 0.0 && batch_reference) {
     // Batch solves of the same graph (once, with the unpaced pass): from the values the nodes
     // were inserted with, and (with a ground truth) from the true poses, which finds the optimum
     // nearest the truth.
@@ -434,12 +478,53 @@ CeresResult SolveWithCeres(const G2oGraph& g2o, bool huber = false) {
   return {summary.final_cost, timer.ElapsedSeconds(), static_cast<int>(summary.iterations.size()) - 1};
 }
 
+// The robustness curve: the generated stream at each outlier rate, without and with false loop
+// closures, each fed unpaced through the online optimizer and finalised.
+nlohmann::ordered_json RobustnessSweep(const std::vector<Rigid3d>& gt, const BenchPgoOptions& o) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  const std::vector<int> false_loop_counts = o.false_loops > 0 ? std::vector<int>{0, o.false_loops} : std::vector<int>{0};
+  const size_t total = o.robustness_rates.size() * false_loop_counts.size();
+  const Timer timer;
+  for (const double rate : o.robustness_rates) {
+    for (const int false_loops : false_loop_counts) {
+      BenchPgoOptions ro = o;
+      ro.outlier_rate = rate;
+      int loops = 0, outliers = 0;
+      std::vector<Arrival> arrivals = GenerateStream(gt, ro, &loops, &outliers);
+      const int injected = false_loops > 0 ? InjectFalseLoops(gt, ro, false_loops, &arrivals) : 0;
+      nlohmann::ordered_json r = RunStream(arrivals, gt, ro, 0.0, nullptr, loops + injected, outliers,
+                                           /*batch_reference=*/false);
+      nlohmann::ordered_json row;
+      row["outlier_rate"] = rate;
+      row["false_loops"] = injected;
+      row["outlier_edges"] = outliers;
+      row["loop_edges"] = loops;
+      for (const char* key : {"ate_chain_m", "ate_online_m", "ate_final_m", "final_cost", "finalize_s",
+                              "finalize_iterations", "update_ms_median", "update_ms_p99", "ate_final_rejection_m",
+                              "rejected_factors", "rejection_finalize_s"}) {
+        if (r.contains(key)) row[key] = r[key];
+      }
+      rows.push_back(row);
+      const double elapsed = timer.ElapsedSeconds();
+      std::printf("scal3r bench pgo: robustness %zu/%zu (outliers %.0f %%, %d false loops): online ATE %.3f m, "
+                  "final %.3f m [%.0f s, ETA %.0f s]\n",
+                  rows.size(), total, 100.0 * rate, injected, row["ate_online_m"].get<double>(),
+                  row["ate_final_m"].get<double>(), elapsed,
+                  elapsed / static_cast<double>(rows.size()) * static_cast<double>(total - rows.size()));
+      std::fflush(stdout);
+    }
+  }
+  return rows;
+}
+
 }  // namespace
 
 int BenchPgo(const BenchPgoOptions& o) {
   SCAL3R_THROW_CHECK(o.k >= 1 && o.outlier_rate >= 0.0 && o.outlier_rate < 1.0)
       << "--k must be >= 1 and --outlier-rate in [0, 1)";
   nlohmann::ordered_json json;
+  // Nothing else here uses BLAS: CHOLMOD's (and Ceres') small BLAS calls run on this thread alone.
+  json["openblas_threads_before"] = SetOpenBlasThreads(1);
   std::vector<Rigid3d> gt;
   if (!o.skip_stream && !o.gt.empty() && (o.stream.empty() || std::filesystem::exists(o.gt))) {
     for (const Eigen::Matrix4d& m : ReadKittiTrajectory(o.gt).world_from_cam) gt.push_back(Rigid3d::FromMatrix(m));
@@ -473,6 +558,10 @@ int BenchPgo(const BenchPgoOptions& o) {
       std::fflush(stdout);
       json["paced"].push_back(RunStream(arrivals, gt, o, fps, samples, loops, outliers));
     }
+  }
+  if (!o.skip_stream && !o.robustness_rates.empty()) {
+    SCAL3R_THROW_CHECK(o.stream.empty()) << "--robustness generates its streams: not with --stream";
+    json["robustness"] = RobustnessSweep(gt, o);
   }
   if (!o.skip_stream && !o.write_g2o.empty() && o.stream.empty()) {
     WriteG2o(o.write_g2o, ToG2o(arrivals, ChainedValues(arrivals, gt)));
@@ -549,6 +638,17 @@ int BenchPgo(const BenchPgoOptions& o) {
                   r->value("online_over_smoother", -1.0), (*r)["update_ms_median"].get<double>(),
                   (*r)["update_ms_p99"].get<double>(), (*r)["update_ms_max"].get<double>(),
                   (*r)["global_solves_applied"].get<int>(), (*r)["finalize_s"].get<double>());
+    }
+  }
+  if (json.contains("robustness")) {
+    std::printf("  robustness (unpaced, finalised; with rejection: factors above %g left out):\n  %-9s %11s %10s %13s "
+                "%11s %11s %16s %9s\n", o.reject_above, "outliers", "false loops", "chain ATE", "online ATE m",
+                "final ATE m", "finalize s", "with rejection m", "rejected");
+    for (const auto& r : json["robustness"]) {
+      std::printf("  %7.0f %% %11d %10.3f %13.3f %11.3f %11.2f %16.3f %9d\n", 100.0 * r["outlier_rate"].get<double>(),
+                  r["false_loops"].get<int>(), r["ate_chain_m"].get<double>(), r["ate_online_m"].get<double>(),
+                  r["ate_final_m"].get<double>(), r["finalize_s"].get<double>(), r.value("ate_final_rejection_m", -1.0),
+                  r.value("rejected_factors", 0));
     }
   }
   if (!o.posegraphs.empty() && std::filesystem::exists(o.posegraphs)) {

@@ -26,6 +26,13 @@ struct BenchPgoOptions {
   int max_frames = 0;       // > 0: the generated stream's first frames only
   bool compare_ceres = true;  // also solve the stream's graph (g2o form, Huber) with ours and Ceres
   bool skip_stream = false;  // only the g2o graphs
+  // Robustness sweep: the stream again at each of these gross-outlier rates, without and with
+  // `false_loops` wrong loop closures injected (unpaced; online and final ATE per row).
+  std::vector<double> robustness_rates;
+  // > 0: every pass also finalises a copy of its graph with outlier rejection above this whitened
+  // residual norm (PoseGraphOptimizerOptions::reject_above) and reports its ATE.
+  double reject_above = 0.0;
+  int false_loops = 5;
   std::string json;
 };
 
