@@ -246,7 +246,10 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
     }
     // A solve that started before the latest loop correction lands too: ApplyResult spreads
     // the loops it did not see again over its values, and a newer solve is scheduled below.
-    if (result.has_value()) {
+    // (land_outdated_solves = false: such a result is dropped instead, as before.)
+    if (result.has_value() && !options_.land_outdated_solves && result->generation != generation_) {
+      want_global_ = true;
+    } else if (result.has_value()) {
       if (result->generation != generation_) want_global_ = true;
       ApplyResult(std::move(*result));
       out.global_applied = true;
@@ -293,7 +296,7 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
   for (const PoseGraphFactor* loop : new_loops_) {
     if (options_.distribute_loop_corrections) DistributeLoopCorrection(*loop);
     ++generation_;
-    if (options_.background) loop_log_.emplace_back(generation_, *loop);
+    if (options_.background && options_.land_outdated_solves) loop_log_.emplace_back(generation_, *loop);
   }
   new_loops_.clear();
 
@@ -374,7 +377,7 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
       Result result = std::move(*result_);
       result_.reset();
       lock.unlock();
-      ApplyResult(std::move(result));
+      if (options_.land_outdated_solves || result.generation == generation_) ApplyResult(std::move(result));
     }
   }
   ApplyRetirements();

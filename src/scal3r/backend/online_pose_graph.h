@@ -36,6 +36,11 @@ struct OnlinePoseGraphOptions {
   int global_every = 1000;
   // Run global solves in a background thread (false: synchronously, inside Update).
   bool background = true;
+  // A background result computed before the latest loop correction lands anyway, the loops it
+  // missed spread again over it (false: dropped and a new solve scheduled; loops arriving faster
+  // than a solve takes then starve the global solves). On the bench pgo stream at 15 fps: 46 vs
+  // 11 solves land, online ATE 18.9 vs 18.3 m (docs/backend.md).
+  bool land_outdated_solves = true;
   // On a loop edge to an old node, spread the loop's correction of the newest node along the
   // nodes in between (linearly in the tangent space), at once and in O(loop length); the global
   // solve then refines it.

@@ -975,7 +975,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
 
 // out/checkpoint.bin (ReconstructionOptions::checkpoint_every): one file, replaced atomically, so
 // that a kill at any moment leaves the previous one whole.
-constexpr char kCheckpointMagic[] = "scal3r run checkpoint 1";
+constexpr char kCheckpointMagic[] = "scal3r run checkpoint 2";
 
 std::filesystem::path CheckpointPath(const std::filesystem::path& out) { return out / "checkpoint.bin"; }
 
