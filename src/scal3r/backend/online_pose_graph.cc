@@ -244,15 +244,15 @@ OnlineUpdateResult OnlinePoseGraph::Update(node_t id, const Rigid3d& initial,
       std::lock_guard<std::mutex> lock(mutex_);
       result.swap(result_);
     }
-    // A solve that started before the latest loop correction lands too: ApplyResult spreads
-    // the loops it did not see again over its values, and a newer solve is scheduled below.
-    // (land_outdated_solves = false: such a result is dropped instead, as before.)
-    if (result.has_value() && !options_.land_outdated_solves && result->generation != generation_) {
-      want_global_ = true;
-    } else if (result.has_value()) {
+    // A solve that started before the latest loop correction lands too (ApplyResult spreads
+    // the loops it did not see again over its values) unless land_outdated_solves is off; either
+    // way a newer solve is scheduled below.
+    if (result.has_value()) {
       if (result->generation != generation_) want_global_ = true;
-      ApplyResult(std::move(*result));
-      out.global_applied = true;
+      if (Lands(*result)) {
+        ApplyResult(std::move(*result));
+        out.global_applied = true;
+      }
     }
   }
   // Nodes leave (Retire) while no solve reads the factors.
@@ -377,7 +377,7 @@ PoseGraphOptimizerSummary OnlinePoseGraph::Finalize() {
       Result result = std::move(*result_);
       result_.reset();
       lock.unlock();
-      if (options_.land_outdated_solves || result.generation == generation_) ApplyResult(std::move(result));
+      if (Lands(result)) ApplyResult(std::move(result));
     }
   }
   ApplyRetirements();

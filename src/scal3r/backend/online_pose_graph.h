@@ -137,6 +137,11 @@ class OnlinePoseGraph {
   size_t FirstAfter(size_t position) const;
   void DistributeLoopCorrection(const PoseGraphFactor& loop);
   Job MakeJob() const;
+  // Whether a finished background result is applied: always when it saw the latest loop
+  // correction, else as land_outdated_solves says.
+  bool Lands(const Result& result) const {
+    return options_.land_outdated_solves || result.generation == generation_;
+  }
   void ApplyResult(Result result);
   void WorkerLoop();
 

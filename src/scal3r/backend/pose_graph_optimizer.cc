@@ -163,6 +163,26 @@ void Retract(Problem* p, const Eigen::VectorXd& delta) {
   }
 }
 
+// The block pattern of the normal equations' lower triangle: per block column, its sorted block
+// rows (the diagonal block first), blocks numbered by place[block].
+std::vector<std::vector<int>> LowerBlockPattern(const Problem& p, const std::vector<int>& place) {
+  std::vector<std::vector<int>> rows_of_column(static_cast<size_t>(p.num_vars));
+  for (int i = 0; i < p.num_vars; ++i) {
+    const int pi = place[static_cast<size_t>(i)];
+    rows_of_column[static_cast<size_t>(pi)].push_back(pi);
+  }
+  for (const ResolvedFactor& f : p.factors) {
+    if (f.a < 0 || f.b < 0 || f.a == f.b) continue;
+    const int pa = place[static_cast<size_t>(f.a)], pb = place[static_cast<size_t>(f.b)];
+    rows_of_column[static_cast<size_t>(std::min(pa, pb))].push_back(std::max(pa, pb));
+  }
+  for (auto& rows : rows_of_column) {
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+  }
+  return rows_of_column;
+}
+
 // CHOLMOD's supernodal factorisation opens OpenMP regions with a fixed 4 threads
 // (CHOLMOD_OMP_NUM_THREADS in Debian's build) whatever OMP_NUM_THREADS says; on a 2-core machine
 // their spin-waiting cost more than the factorisation. Run inside a host `teams` region with a
@@ -189,18 +209,8 @@ class SparseSolver {
     common_.error_handler = nullptr;
     OrderBlocks(p);
     // Pattern (permuted, lower triangle): diagonal blocks and the blocks of every factor.
-    std::vector<std::vector<int>> rows_of_block_col(static_cast<size_t>(p.num_vars));
-    for (int i = 0; i < p.num_vars; ++i) rows_of_block_col[static_cast<size_t>(i)].push_back(i);
-    for (const ResolvedFactor& f : p.factors) {
-      if (f.a < 0 || f.b < 0 || f.a == f.b) continue;
-      const int pa = position_[static_cast<size_t>(f.a)], pb = position_[static_cast<size_t>(f.b)];
-      rows_of_block_col[static_cast<size_t>(std::min(pa, pb))].push_back(std::max(pa, pb));
-    }
+    const std::vector<std::vector<int>> rows_of_block_col = LowerBlockPattern(p, position_);
     col_ptr_.assign(static_cast<size_t>(n_) + 1, 0);
-    for (auto& rows : rows_of_block_col) {
-      std::sort(rows.begin(), rows.end());
-      rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
-    }
     for (int bj = 0; bj < p.num_vars; ++bj) {
       const auto& rows = rows_of_block_col[static_cast<size_t>(bj)];
       for (int c = 0; c < 6; ++c) {
@@ -221,8 +231,6 @@ class SparseSolver {
       }
     }
     values_.assign(row_index_.size(), 0.0);
-    diagonal_index_.resize(static_cast<size_t>(n_));
-    for (int col = 0; col < n_; ++col) diagonal_index_[static_cast<size_t>(col)] = col_ptr_[static_cast<size_t>(col)];
     // Per factor, the offsets of its stored off-diagonal block's six columns' first entries, and
     // whether the block is stored transposed (its permuted row block comes before its column
     // block). Diagonal blocks are summed per part and written at the end.
@@ -268,16 +276,10 @@ class SparseSolver {
                     return;
                   }
                   const int* offset = &offsets_[k * 6];
-                  if (transposed_[k] != 0) {
-                    for (int c = 0; c < 6; ++c) {
-                      double* values = base + offset[c];
-                      for (int r = 0; r < 6; ++r) values[r] += block(c, r);
-                    }
-                  } else {
-                    for (int c = 0; c < 6; ++c) {
-                      double* values = base + offset[c];
-                      for (int r = 0; r < 6; ++r) values[r] += block(r, c);
-                    }
+                  const Matrix6d stored = transposed_[k] != 0 ? Matrix6d(block.transpose()) : block;
+                  for (int c = 0; c < 6; ++c) {
+                    double* values = base + offset[c];
+                    for (int r = 0; r < 6; ++r) values[r] += stored(r, c);
                   }
                 });
     });
@@ -307,16 +309,16 @@ class SparseSolver {
 
   // Solves (H + lambda diag(H)) x = -g; false if the factorisation fails.
   bool Solve(double lambda, const Eigen::VectorXd& g, Eigen::VectorXd* x) {
-    // Damp in place, factorise, restore (no copy of the matrix).
+    // Damp in place, factorise, restore (no copy of the matrix; each column's first entry is its
+    // diagonal).
     for (int k = 0; k < n_; ++k) {
-      values_[static_cast<size_t>(diagonal_index_[static_cast<size_t>(k)])] =
-          diagonal_(k) + lambda * std::clamp(diagonal_(k), 1e-6, 1e32);
+      values_[static_cast<size_t>(col_ptr_[static_cast<size_t>(k)])] = diagonal_(k) + lambda * std::clamp(diagonal_(k), 1e-6, 1e32);
     }
     cholmod_sparse A = View();
     bool ok = false;
     WithOneOpenMpThread([&] { ok = cholmod_factorize(&A, factor_, &common_) != 0; });
     ok = ok && common_.status == CHOLMOD_OK && factor_->minor == factor_->n;
-    for (int k = 0; k < n_; ++k) values_[static_cast<size_t>(diagonal_index_[static_cast<size_t>(k)])] = diagonal_(k);
+    for (int k = 0; k < n_; ++k) values_[static_cast<size_t>(col_ptr_[static_cast<size_t>(k)])] = diagonal_(k);
     if (ok) {
       // Right-hand side in the permuted order.
       rhs_.resize(n_);
@@ -324,7 +326,6 @@ class SparseSolver {
         rhs_.segment<6>(6 * position_[i]) = -g.segment<6>(6 * static_cast<Eigen::Index>(i));
       }
       cholmod_dense b{};
-      b.nrow = b.ncol = 0;
       b.nrow = static_cast<size_t>(n_);
       b.ncol = 1;
       b.nzmax = b.d = static_cast<size_t>(n_);
@@ -348,16 +349,15 @@ class SparseSolver {
 
   // delta^T H delta with H symmetric (stored lower, permuted).
   double Quadratic(const Eigen::VectorXd& d) const {
+    Eigen::VectorXd permuted(n_);
+    for (size_t i = 0; i < position_.size(); ++i) {
+      permuted.segment<6>(6 * position_[i]) = d.segment<6>(6 * static_cast<Eigen::Index>(i));
+    }
     double sum = 0.0;
-    const auto permuted = [&](int row) {
-      const int block = row / 6;
-      return d(6 * static_cast<Eigen::Index>(original_[static_cast<size_t>(block)]) + row % 6);
-    };
     for (int col = 0; col < n_; ++col) {
-      const double dc = permuted(col);
       for (int k = col_ptr_[static_cast<size_t>(col)]; k < col_ptr_[static_cast<size_t>(col) + 1]; ++k) {
         const int row = row_index_[static_cast<size_t>(k)];
-        const double v = values_[static_cast<size_t>(k)] * dc * permuted(row);
+        const double v = values_[static_cast<size_t>(k)] * permuted(col) * permuted(row);
         sum += row == col ? v : 2.0 * v;
       }
     }
@@ -369,18 +369,12 @@ class SparseSolver {
   // (CHOLMOD's analysis of the block pattern).
   void OrderBlocks(const Problem& p) {
     const int nb = p.num_vars;
-    std::vector<std::vector<int>> adjacent(static_cast<size_t>(nb));
-    for (int i = 0; i < nb; ++i) adjacent[static_cast<size_t>(i)].push_back(i);
-    for (const ResolvedFactor& f : p.factors) {
-      if (f.a < 0 || f.b < 0 || f.a == f.b) continue;
-      adjacent[static_cast<size_t>(std::min(f.a, f.b))].push_back(std::max(f.a, f.b));
-    }
+    std::vector<int> identity(static_cast<size_t>(nb));
+    for (int i = 0; i < nb; ++i) identity[static_cast<size_t>(i)] = i;
     std::vector<int> ptr(static_cast<size_t>(nb) + 1, 0), index;
+    const std::vector<std::vector<int>> adjacent = LowerBlockPattern(p, identity);
     for (int i = 0; i < nb; ++i) {
-      auto& rows = adjacent[static_cast<size_t>(i)];
-      std::sort(rows.begin(), rows.end());
-      rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
-      index.insert(index.end(), rows.begin(), rows.end());
+      index.insert(index.end(), adjacent[static_cast<size_t>(i)].begin(), adjacent[static_cast<size_t>(i)].end());
       ptr[static_cast<size_t>(i) + 1] = static_cast<int>(index.size());
     }
     cholmod_sparse B{};
@@ -402,7 +396,6 @@ class SparseSolver {
     SCAL3R_THROW_CHECK(symbolic != nullptr) << "CHOLMOD's ordering of the block graph failed (status "
                                             << common_.status << ")";
     const int* perm = static_cast<const int*>(symbolic->Perm);
-    original_.assign(perm, perm + nb);
     position_.resize(static_cast<size_t>(nb));
     for (int k = 0; k < nb; ++k) position_[static_cast<size_t>(perm[k])] = k;
     cholmod_free_factor(&symbolic, &common_);
@@ -435,11 +428,10 @@ class SparseSolver {
   int n_;
   Common common_;
   cholmod_factor* factor_ = nullptr;
-  std::vector<int> position_, original_;  // block -> place in the order, and back
+  std::vector<int> position_;  // block -> its place in the order
   std::vector<int> col_ptr_, row_index_;
   std::vector<double> values_;
   Eigen::VectorXd diagonal_, rhs_;
-  std::vector<int> diagonal_index_;
   std::vector<int> offsets_;
   std::vector<char> transposed_;
   std::vector<Eigen::VectorXd> part_gradient_;
