@@ -37,7 +37,7 @@ function(scal3r_add_test)
   cmake_parse_arguments(ARG "" "MODULE;NAME" "SRCS;DEPS;LABELS" ${ARGN})
   set(target scal3r_${ARG_MODULE}_${ARG_NAME})
   add_executable(${target} ${ARG_SRCS})
-  target_link_libraries(${target} PRIVATE ${ARG_DEPS} scal3r::testing GTest::gmock GTest::gtest_main)
+  target_link_libraries(${target} PRIVATE ${ARG_DEPS} scal3r::testing GTest::gmock GTest::gtest_main scal3r_preinit)
   scal3r_target_flags(${target})
   add_test(NAME ${ARG_MODULE}/${ARG_NAME} COMMAND ${target})
   # A test binary that skipped a case (GTEST_SKIP, e.g. without ../shared) is reported as skipped.

@@ -1,5 +1,5 @@
 scal3r_add_library(NAME exe_commands
-  SRCS command.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc bench_soak.cc synth.cc train.cc train_loop.cc demo.cc benchmark.cc
+  SRCS command.cc info.cc run.cc export.cc report.cc export_frames.cc eval.cc checkpoint.cc pgo.cc bench.cc bench_forward.cc bench_pgo.cc bench_loop.cc bench_train.cc bench_synth.cc bench_soak.cc synth.cc train.cc train_loop.cc demo.cc benchmark.cc
   PUBLIC_DEPS scal3r::eval scal3r::render scal3r::pipeline scal3r::train scal3r::backend scal3r::mapping scal3r::nn scal3r::util
   PRIVATE_DEPS nlohmann_json::nlohmann_json Ceres::ceres)
 target_link_libraries(scal3r_exe_commands PUBLIC CLI11::CLI11)
@@ -9,7 +9,7 @@ target_compile_definitions(scal3r_exe_commands PRIVATE SCAL3R_SOURCE_MODELS_DIR=
 target_precompile_headers(scal3r_exe_commands REUSE_FROM scal3r_nn)
 
 add_executable(scal3r scal3r.cc)
-target_link_libraries(scal3r PRIVATE scal3r::exe_commands)
+target_link_libraries(scal3r PRIVATE scal3r::exe_commands scal3r_preinit)
 target_compile_definitions(scal3r PRIVATE SCAL3R_VERSION="${PROJECT_VERSION}")
 scal3r_target_flags(scal3r)
 # The binary lands at build/scal3r, as the README promises.
@@ -37,6 +37,7 @@ scal3r_add_cli_test(export_cli_test scal3r::io opencv_core opencv_imgcodecs)
 scal3r_add_cli_test(run_stream3r_cli_test opencv_core opencv_imgcodecs)
 scal3r_add_cli_test(train_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)
 scal3r_add_cli_test(bench_cli_test)
+scal3r_add_cli_test(info_cli_test)
 scal3r_add_cli_test(synth_cli_test)
 # `benchmark`: mini-datasets in every layout, shards + merge = one run, resume after kill -9.
 scal3r_add_cli_test(benchmark_cli_test scal3r::io opencv_core opencv_imgcodecs Eigen3::Eigen)

@@ -146,7 +146,8 @@ int RunBench(int argc, char** argv) {
   checkpoint->add_option("--json", json, "Write the figures as JSON");
 
   BenchForwardOptions forward_options;
-  forward_options.threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int all_cores = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  forward_options.threads = std::to_string(all_cores);
   CLI::App* forward = app.add_subcommand(
       "forward", "Per-frame time of the CUT3R/Scal3R model (random weights) per configuration");
   forward->add_option("--backbone", forward_options.backbone, "cut3r or stream3r")
@@ -155,16 +156,21 @@ int RunBench(int argc, char** argv) {
                       "Comma-separated: cut3r tiny, 224-linear, 512-dpt; stream3r tiny, 518 (default: all)")
       ->capture_default_str();
   forward->add_option("--frames", forward_options.frames,
-                      "Frames per config (default: tiny 20, 224-linear 2, 512-dpt 1; the first of "
-                      "several is a warm-up)");
+                      "Timed frames per config (default: tiny 20, 224-linear 2, 512-dpt 2), after the warm-up");
+  forward->add_option("--warmup", forward_options.warmup, "Untimed frames first")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   forward->add_option("--height", forward_options.height, "Frame height (multiple of the patch size: 16, STream3R 14)");
   forward->add_option("--width", forward_options.width, "Frame width (multiple of the patch size)");
   forward->add_option("--precision", forward_options.precisions,
                       "Comma-separated: fp32, bf16 (oneDNN on the CPU), fp16 (CUDA); e.g. fp32,bf16 side by side")
       ->capture_default_str();
-  forward->add_option("--threads", forward_options.threads, "Intra-op threads (default: all cores)")
-      ->check(CLI::PositiveNumber)
+  forward->add_option("--threads", forward_options.threads,
+                      "Comma-separated thread counts, e.g. 1,2 for the scaling (default: all cores)")
       ->capture_default_str();
+  forward->add_option("--baseline", forward_options.baseline,
+                      "untuned: the same run with SCAL3R_TUNING=off in a child process, side by side")
+      ->check(CLI::IsMember({"", "untuned"}));
   forward->add_option("--device", forward_options.device, "cpu or cuda")
       ->check(CLI::IsMember({"cpu", "cuda"}))
       ->capture_default_str();
@@ -203,7 +209,7 @@ int RunBench(int argc, char** argv) {
   pgo->add_option("--false-loops", pgo_options.false_loops, "Wrong loop closures injected in the robustness curve's "
                   "second row per rate (0: none)")->check(CLI::NonNegativeNumber)->capture_default_str();
   BenchLoopOptions loop_options;
-  loop_options.threads = forward_options.threads;
+  loop_options.threads = all_cores;
   CLI::App* loop = app.add_subcommand(
       "loop", "Loop-closure descriptor time (full size, random weights) and FAISS query latency");
   loop->add_option("--frames", loop_options.frames, "Frames to time")->capture_default_str();
@@ -212,7 +218,7 @@ int RunBench(int argc, char** argv) {
       ->capture_default_str();
   loop->add_option("--json", loop_options.json, "Write the figures as JSON");
   BenchTrainOptions train_options;
-  train_options.threads = forward_options.threads;
+  train_options.threads = all_cores;
   CLI::App* train_cmd = app.add_subcommand(
       "train", "Training steps of the relative-pose tokens (random weights) per configuration");
   train_cmd->add_option("--configs", train_options.configs, "Comma-separated: tiny, 224-linear, 512-dpt")->capture_default_str();

@@ -1,7 +1,9 @@
-// The benchmarks run and report what they promise (a smoke test of `scal3r bench forward
-// --backbone stream3r` and `scal3r bench train` on their tiny configurations, and of `scal3r
+// The benchmarks run and report what they promise (a smoke test of `scal3r bench forward` on CUT3R's
+// and STream3R's tiny configurations and `scal3r bench train` on their tiny configurations, and of `scal3r
 // bench pgo`'s paced passes and smoother yardstick on a short KITTI stream; no timing is judged).
 #include <cmath>
+#include <cstdlib>
+#include <string>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -23,13 +25,61 @@ TEST(BenchCli, ForwardStream3rTiny) {
   const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "f.json"));
   EXPECT_EQ(j["backbone"], "stream3r");
   const auto& c = j["configs"]["tiny"];
-  EXPECT_EQ(c["frames_timed"].get<int>(), 2);
+  EXPECT_EQ(c["frames_timed"].get<int>(), 3);  // after one warm-up frame
   EXPECT_GT(c["frame_ms"].get<double>(), 0.0);
   EXPECT_GT(c["kv_cache_mib_after_last_frame"].get<double>(), 0.0);
   EXPECT_GT(j["sgemm_gflops"].get<double>(), 0.0);
   const testing::CliResult bad = testing::RunScal3r({"bench", "forward", "--backbone", "stream3r", "--configs", "huge"}, dir);
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.err.find("huge"), std::string::npos) << bad.err;
+  std::filesystem::remove_all(dir);
+}
+
+// CUT3R's tiny configuration as a run drives it (warm-up, references, state written back), in fp32 and
+// bf16 on 1 and 2 threads, with the FLOPs per stage and the untuned baseline in a child process.
+TEST(BenchCli, ForwardCut3rTinyStagesThreadsAndUntunedBaseline) {
+  const auto dir = testing::MakeTempDir("bench_cli_forward");
+  const testing::CliResult r = testing::RunScal3r(
+      {"bench", "forward", "--configs", "tiny", "--frames", "3", "--warmup", "1", "--threads", "1,2", "--precision",
+       "fp32,bf16", "--baseline", "untuned", "--json", (dir / "f.json").string()},
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json j = nlohmann::json::parse(ReadFileToString(dir / "f.json"));
+  EXPECT_TRUE(j["tuning"]["enabled"].get<bool>());
+  EXPECT_FALSE(j["untuned_baseline_tuning"]["enabled"].get<bool>());
+  // The child does not inherit what the tuning added to this process's environment.
+  if (j["tuning"]["omp_wait_policy"] == "PASSIVE" && std::getenv("OMP_WAIT_POLICY") == nullptr) {
+    EXPECT_EQ(j["untuned_baseline_tuning"]["omp_wait_policy"], "");
+  }
+  for (const char* threads : {"1", "2"}) {
+    const auto& c = j["by_threads"][threads]["configs"]["tiny"];
+    EXPECT_EQ(j["by_threads"][threads]["threads"].get<int>(), std::stoi(threads));
+    for (const char* precision : {"fp32", "bf16"}) {
+      SCOPED_TRACE(std::string(threads) + " threads, " + precision);
+      const auto& e = c["precision"][precision];
+      EXPECT_EQ(e["frames_timed"].get<int>(), 3);
+      EXPECT_EQ(e["references"], nlohmann::json::array({1, 2, 3}));  // the warm-up frame had none
+      // The tiny encoder, counted by hand: a 16x16 patch embedding of 3 -> 32 channels on 4 x 6 patches
+      // (2 * 24 * 32 * 768), then 2 blocks of width 32 over 24 tokens: qkv (2 * 24 * 32 * 96), scores
+      // and values (2 x 2 * 24 * 24 * 32), projection (2 * 24 * 32 * 32), MLP (2 x 2 * 24 * 32 * 128).
+      const double encoder = 2.0 * 24 * 32 * 768 +
+                             2 * (2.0 * 24 * 32 * 96 + 2 * 2.0 * 24 * 24 * 32 + 2.0 * 24 * 32 * 32 + 2 * 2.0 * 24 * 32 * 128);
+      EXPECT_DOUBLE_EQ(e["stages"]["encoder"]["gflop"].get<double>() * 1e9, encoder);
+      EXPECT_GT(e["stages"]["decoder"]["gflop"].get<double>(), 0.0);
+      EXPECT_GT(e["stages"]["heads"]["gflop"].get<double>(), 0.0);
+      EXPECT_GT(e["stages"]["encoder"]["gflops"].get<double>(), 0.0);
+      const auto& base = j["untuned_baseline"][threads]["tiny"][precision];
+      EXPECT_GT(base["untuned_frame_s"].get<double>(), 0.0);
+      EXPECT_NEAR(base["speedup"].get<double>(),
+                  base["untuned_frame_s"].get<double>() / base["tuned_frame_s"].get<double>(), 1e-9);
+    }
+  }
+  // The first thread count is also the top level (the layout without a thread list).
+  EXPECT_EQ(j["threads"].get<int>(), 1);
+  EXPECT_EQ(j["configs"]["tiny"]["precision"]["fp32"]["frame_s"], j["by_threads"]["1"]["configs"]["tiny"]["precision"]["fp32"]["frame_s"]);
+  const testing::CliResult bad = testing::RunScal3r({"bench", "forward", "--configs", "tiny", "--threads", "1,x"}, dir);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("'x'"), std::string::npos) << bad.err;
   std::filesystem::remove_all(dir);
 }
 

@@ -1,8 +1,11 @@
 // scal3r bench forward: per-frame time of encoder, decoder and heads of the CUT3R / Scal3R model
 // with random weights, for the tiny, 224-linear and 512-DPT configurations, next to the sgemm
 // GFLOP/s measured in the same process (the yardstick to compare machines and builds).
+#include <unistd.h>
+
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
@@ -11,13 +14,18 @@
 #include <torch/torch.h>
 
 #include "scal3r/exe/bench_forward.h"
+#include "scal3r/exe/command.h"
+#include "scal3r/nn/backbone.h"
 #include "scal3r/nn/cut3r_model.h"
 #include "scal3r/nn/cut3r_stream.h"
+#include "scal3r/nn/flop_counter.h"
 #include "scal3r/nn/precision.h"
 #include "scal3r/nn/stream3r_stream.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/process_stats.h"
+#include "scal3r/util/process_tuning.h"
 #include "scal3r/util/string_util.h"
 
 namespace scal3r {
@@ -54,22 +62,33 @@ const std::vector<BenchConfig>& Configs() {
        "depth_mode=('exp', -inf, inf), conf_mode=('exp', 1, inf), pose_mode=('exp', -inf, inf), "
        "enc_embed_dim=1024, enc_depth=24, enc_num_heads=16, dec_embed_dim=768, dec_depth=12, "
        "dec_num_heads=12, landscape_only=False, num_prompt_tokens=1, use_mask_attention=True))",
-       384, 512, 1, false},
+       384, 512, 2, false},
   };
   return configs;
 }
 
-// GEMM 1024^3 throughput in `dtype` (float32: OpenBLAS on the CPU; bfloat16: oneDNN).
+// GEMM throughput in `dtype` (float32: OpenBLAS on the CPU; bfloat16: oneDNN) on the shape of a
+// ViT-L MLP product, [1536, 1024] x [1024, 4096] (12.9 GFLOP): the yardstick of the stage rates.
 double GemmGflops(const torch::Device& device, torch::ScalarType dtype = torch::kFloat32) {
-  const int64_t n = 1024;
-  const torch::Tensor a = torch::randn({n, n}, torch::TensorOptions().device(device)).to(dtype);
-  const torch::Tensor b = torch::randn({n, n}, torch::TensorOptions().device(device)).to(dtype);
+  const int64_t m = 1536, k = 1024, n = 4096;
+  const auto opts = torch::TensorOptions().device(device);
+  const torch::Tensor a = torch::randn({m, k}, opts).to(dtype), b = torch::randn({k, n}, opts).to(dtype);
   torch::Tensor c = torch::mm(a, b);  // warm-up
-  const int reps = 10;
-  Timer timer;
-  for (int k = 0; k < reps; ++k) c = torch::mm(a, b);
   (void)c.sum().item<float>();
-  return 2.0 * n * n * n * reps / timer.ElapsedSeconds() / 1e9;
+  const int reps = 5;
+  Timer timer;
+  for (int r = 0; r < reps; ++r) c = torch::mm(a, b);
+  (void)c.sum().item<float>();
+  return 2.0 * m * k * n * reps / timer.ElapsedSeconds() / 1e9;
+}
+
+// The process's tuning (util/process_tuning.h) as the table header shows it.
+std::string TuningLine() {
+  const ProcessTuning t = GetProcessTuning();
+  const auto or_unset = [](const std::string& v) { return v.empty() ? std::string("unset") : v; };
+  return std::string("tuning ") + (t.enabled ? "on" : "off") + ": OMP_WAIT_POLICY " + or_unset(t.omp_wait_policy) +
+         ", OpenBLAS core " + or_unset(t.openblas_core) + " (OPENBLAS_CORETYPE " + or_unset(t.openblas_coretype) +
+         "), heap " + (t.heap_keeps_memory ? "kept" : "glibc default");
 }
 
 // STream3R / Scal3R-STream3R: "tiny" (the parity fixture's configuration at 56x84) and "518"
@@ -80,7 +99,8 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
   nlohmann::ordered_json json;
   json["backbone"] = "stream3r";
   json["device"] = options.device;
-  json["threads"] = options.threads;
+  json["threads"] = torch::get_num_threads();
+  json["tuning"] = ProcessTuningJson();
   json["sgemm_gflops"] = gflops;
   for (const std::string& name : SplitString(options.configs.empty() ? "tiny,518" : options.configs, ',')) {
     nn::Stream3rConfig c;  // full size
@@ -119,15 +139,14 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
     model->eval();
     model->to(device);
     const double build_s = build_timer.ElapsedSeconds();
-    int64_t params = 0;
-    for (const auto& p : model->parameters()) params += p.numel();
+    const int64_t params = nn::CountParameters(*model);
     nn::Stream3rStream stream(model);
     const torch::Tensor image = torch::rand({1, 3, height, width}, torch::TensorOptions().device(device));
     std::vector<torch::Tensor> tokens;
     nn::Stream3rTimings sum;
     double total_s = 0.0;
     int timed = 0;
-    for (int f = 0; f < frames; ++f) {
+    for (int f = 0; f < options.warmup + frames; ++f) {
       std::vector<torch::Tensor> refs;
       for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
       nn::Stream3rTimings t;
@@ -137,7 +156,7 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
       stream.Commit();
       tokens.push_back(out.camera_token);
       const double frame_s = frame_timer.ElapsedSeconds();
-      if (frames == 1 || f > 0) {
+      if (f >= options.warmup) {
         sum.aggregator_s += t.aggregator_s;
         sum.camera_head_s += t.camera_head_s;
         sum.dpt_s += t.dpt_s;
@@ -170,7 +189,7 @@ int BenchForwardStream3r(const BenchForwardOptions& options, const torch::Device
     entry["peak_rss_mib"] = peak_mib;
     json["configs"][name] = entry;
   }
-  std::printf("(frames after the first are timed; the KV cache grows by one frame per frame in causal mode; "
+  std::printf("(frames after the warm-up are timed; the KV cache grows by one frame per frame in causal mode; "
               "GFLOP/s*s: one frame's time as sgemm work)\n");
   if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
   return 0;
@@ -191,42 +210,105 @@ void Cut3rBenchModel(const std::string& name, std::string* model_string, int64_t
   SCAL3R_THROW() << "unknown benchmark config '" << name << "' (expected tiny, 224-linear, 512-dpt)";
 }
 
-int BenchForward(const BenchForwardOptions& options) {
-  const torch::Device device(options.device);
-  torch::set_num_threads(options.threads);
+namespace {
+
+struct StageFigures {
+  double seconds = 0, gflop = 0;
+};
+
+// One configuration in one precision on the current thread count.
+struct Cut3rBenchRun {
+  int timed = 0;
+  std::vector<int> references;  // per timed frame
+  double frame_s = 0;
+  StageFigures encoder, decoder, heads;
+  double peak_mib = 0;
+  torch::Tensor first_points;
+};
+
+// `warmup` + `frames` frames through nn::Cut3rBackbone as a run drives it (up to 4 references, the
+// most recent first; state written back), then one more untimed frame with the FLOP counter on.
+Cut3rBenchRun RunCut3rFrames(const nn::Cut3rModel& model, nn::Precision precision, const torch::Tensor& image,
+                             int warmup, int frames) {
+  nn::Cut3rTimings t;
+  nn::Cut3rStreamOptions stream_options;
+  stream_options.timings = &t;
+  nn::Cut3rBackbone backbone(model, stream_options);
+  backbone.set_precision(precision);
+  std::vector<torch::Tensor> tokens;
+  Cut3rBenchRun run;
+  const auto references = [&] {
+    std::vector<torch::Tensor> refs;
+    if (model->config.relative_pose) {
+      for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
+    }
+    return refs;
+  };
+  double total_s = 0;
+  for (int f = 0; f < warmup + frames; ++f) {
+    const std::vector<torch::Tensor> refs = references();
+    Timer frame_timer;
+    const nn::BackboneFrame out = backbone.Step(image, refs, false);
+    (void)out.points_cam.sum().item<float>();  // wait for the device
+    backbone.Commit();
+    const double frame_s = frame_timer.ElapsedSeconds();
+    tokens.push_back(out.camera_token);
+    if (f == 0) run.first_points = out.points_cam;
+    if (f < warmup) continue;
+    run.encoder.seconds += t.encoder_s;
+    run.decoder.seconds += t.decoder_s;
+    run.heads.seconds += t.head_s;
+    total_s += frame_s;
+    run.references.push_back(static_cast<int>(refs.size()));
+    ++run.timed;
+  }
+  const double n = std::max(1, run.timed);
+  run.frame_s = total_s / n;
+  run.encoder.seconds /= n;
+  run.decoder.seconds /= n;
+  run.heads.seconds /= n;
+  run.peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
+  {
+    // The FLOPs of one more frame with as many references as the last timed one.
+    if (!tokens.empty()) tokens.pop_back();
+    const std::vector<torch::Tensor> refs = references();
+    nn::FlopCounter counter;
+    const nn::BackboneFrame out = backbone.Step(image, refs, false);
+    (void)out.points_cam.sum().item<float>();
+    backbone.Discard();
+    run.encoder.gflop = counter.stage("encoder") / 1e9;
+    run.decoder.gflop = counter.stage("decoder") / 1e9;
+    run.heads.gflop = counter.stage("heads") / 1e9;
+  }
+  return run;
+}
+
+nlohmann::ordered_json StageJson(const StageFigures& s, double gemm_gflops) {
+  nlohmann::ordered_json j;
+  j["ms"] = 1e3 * s.seconds;
+  j["gflop"] = s.gflop;
+  j["gflops"] = s.seconds > 0 ? s.gflop / s.seconds : 0.0;
+  j["share_of_gemm_rate"] = s.seconds > 0 && gemm_gflops > 0 ? s.gflop / s.seconds / gemm_gflops : 0.0;
+  return j;
+}
+
+// One full pass over configurations and precisions at the current thread count.
+nlohmann::ordered_json BenchCut3rPass(const BenchForwardOptions& options, const torch::Device& device,
+                                      const std::vector<nn::Precision>& precisions, int threads) {
   const double gflops = GemmGflops(device);
-  if (options.backbone == "stream3r") {
-    SCAL3R_THROW_CHECK(options.precisions == "fp32")
-        << "--precision " << options.precisions << ": the STream3R backbone runs in fp32 only so far";
-    std::printf("scal3r bench forward --backbone stream3r: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s\n",
-                options.device.c_str(), options.threads, gflops);
-    return BenchForwardStream3r(options, device, gflops);
-  }
-  SCAL3R_THROW_CHECK(options.backbone == "cut3r") << "unknown backbone '" << options.backbone << "'";
-  std::vector<nn::Precision> precisions;
-  for (const std::string& p : SplitString(options.precisions, ',')) {
-    precisions.push_back(nn::PrecisionFromString(p));
-    nn::CheckPrecision(precisions.back(), device);
-  }
-  SCAL3R_THROW_CHECK(!precisions.empty()) << "--precision: none given";
-  // float32 first, so that the others are compared with it.
-  std::stable_sort(precisions.begin(), precisions.end(),
-                   [](nn::Precision a, nn::Precision b) { return a == nn::Precision::kFp32 && b != a; });
   const bool lower = std::any_of(precisions.begin(), precisions.end(), [](nn::Precision p) { return p != nn::Precision::kFp32; });
   const double bf16_gflops = lower && !device.is_cuda() ? GemmGflops(device, torch::kBFloat16) : 0.0;
-  std::printf("scal3r bench forward: device %s, %d threads, sgemm 1024^3 %.1f GFLOP/s", options.device.c_str(),
-              options.threads, gflops);
-  if (bf16_gflops > 0) std::printf(", bf16 gemm 1024^3 %.1f GFLOP/s", bf16_gflops);
-  std::printf("\n");
-  std::printf("%-16s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params",
-              "build_s", "encoder_ms", "decoder_ms", "heads_ms", "total_ms", "frames/s",
-              "GFLOP/s*s", "peak_MiB");
-  nlohmann::ordered_json json;
-  json["device"] = options.device;
-  json["threads"] = options.threads;
-  json["sgemm_gflops"] = gflops;
-  if (bf16_gflops > 0) json["bf16_gemm_gflops"] = bf16_gflops;
-  const std::vector<std::string> wanted = SplitString(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs, ',');
+  std::printf("\n%d thread%s: sgemm [1536x1024]x[1024x4096] %.1f GFLOP/s", threads, threads == 1 ? "" : "s", gflops);
+  if (bf16_gflops > 0) std::printf(", bf16 GEMM %.1f GFLOP/s", bf16_gflops);
+  std::printf("\n%-16s %9s %8s %7s %10s %10s %10s %10s %9s %9s %9s\n", "config", "frame", "params", "build_s",
+              "encoder_ms", "decoder_ms", "heads_ms", "total_ms", "frames/s", "GFLOP/s*s", "peak_MiB");
+  nlohmann::ordered_json pass;
+  pass["threads"] = threads;
+  pass["sgemm_gflops"] = gflops;
+  if (bf16_gflops > 0) pass["bf16_gemm_gflops"] = bf16_gflops;
+  std::vector<std::string> rate_lines;
+  const std::vector<std::string> wanted =
+      SplitString(options.configs.empty() ? "tiny,224-linear,512-dpt" : options.configs, ',');
   for (const std::string& name : wanted) {
     const BenchConfig* config = nullptr;
     for (const BenchConfig& c : Configs()) {
@@ -251,99 +333,183 @@ int BenchForward(const BenchForwardOptions& options) {
     model->eval();
     model->to(device);
     const double build_s = build_timer.ElapsedSeconds();
-    int64_t params = 0;
-    for (const auto& p : model->parameters()) params += p.numel();
+    const int64_t params = nn::CountParameters(*model);
 
-    const torch::Tensor image =
-        torch::rand({1, 3, height, width}, torch::TensorOptions().device(device)) * 2 - 1;
+    const torch::Tensor image = torch::rand({1, 3, height, width}, torch::TensorOptions().device(device)) * 2 - 1;
     nlohmann::ordered_json entry;
     entry["frame_hw"] = {height, width};
     entry["params"] = params;
     entry["build_s"] = build_s;
     torch::Tensor fp32_points;
     for (const nn::Precision precision : precisions) {
-      // The same work per precision: a fresh state, up to 4 references, the most recent first,
-      // as Scal3R queries them; the first frame is a warm-up when there are several.
-      nn::Cut3rStream stream(model);
-      std::vector<torch::Tensor> tokens;
-      nn::Cut3rTimings sum;
-      int timed = 0;
-      double total_s = 0.0;
-      torch::Tensor first_points;
-      for (int f = 0; f < frames; ++f) {
-        std::vector<torch::Tensor> refs;
-        if (model_config.relative_pose) {
-          for (size_t k = 0; k < tokens.size() && k < 4; ++k) refs.push_back(tokens[tokens.size() - 1 - k]);
-        }
-        nn::Cut3rTimings t;
-        Timer frame_timer;
-        {
-          c10::InferenceMode guard;
-          const nn::AutocastScope autocast(precision, device);
-          nn::Cut3rForwardOptions forward;
-          forward.timings = &t;
-          const nn::Cut3rFrameOutput out =
-              model->ForwardFrame(image, stream.state(), stream.memory(), f == 0, refs, forward);
-          tokens.push_back(out.camera_token);
-          const torch::Tensor points = out.head.pts3d_in_self_view.to(torch::kFloat32);
-          (void)points.sum().item<float>();  // wait for the device
-          if (f == 0) first_points = points;
-        }
-        const double frame_s = frame_timer.ElapsedSeconds();
-        if (frames == 1 || f > 0) {
-          sum.encoder_s += t.encoder_s;
-          sum.decoder_s += t.decoder_s;
-          sum.head_s += t.head_s;
-          total_s += frame_s;
-          ++timed;
-        }
-      }
-      const double n = static_cast<double>(timed);
-      const double per_frame_s = total_s / n;
-      const double peak_mib = static_cast<double>(PeakRssBytes()) / (1024.0 * 1024.0);
+      const Cut3rBenchRun run = RunCut3rFrames(model, precision, image, options.warmup, frames);
       // The first frame's self point map against float32's (same image, fresh state).
       double rel_median = 0, rel_max = 0;
+      const bool compared = precision != nn::Precision::kFp32 && fp32_points.defined();
       if (precision == nn::Precision::kFp32) {
-        fp32_points = first_points;
-      } else if (fp32_points.defined()) {
-        const torch::Tensor rel = ((first_points - fp32_points).norm(2, -1) / fp32_points.norm(2, -1).clamp_min(1e-12))
-                                      .flatten();
+        fp32_points = run.first_points;
+      } else if (compared) {
+        const torch::Tensor rel =
+            ((run.first_points - fp32_points).norm(2, -1) / fp32_points.norm(2, -1).clamp_min(1e-12)).flatten();
         rel_median = rel.median().item<double>();
         rel_max = rel.max().item<double>();
       }
       char frame[32];
-      std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height),
-                    static_cast<long long>(width));
+      std::snprintf(frame, sizeof(frame), "%lldx%lld", static_cast<long long>(height), static_cast<long long>(width));
       const std::string label = name + (precisions.size() > 1 ? std::string("/") + nn::ToString(precision) : "");
       std::printf("%-16s %9s %7.1fM %7.1f %10.1f %10.1f %10.1f %10.1f %9.3f %9.1f %9.0f", label.c_str(), frame,
-                  static_cast<double>(params) / 1e6, build_s, 1e3 * sum.encoder_s / n, 1e3 * sum.decoder_s / n,
-                  1e3 * sum.head_s / n, 1e3 * per_frame_s, 1.0 / per_frame_s, gflops * per_frame_s, peak_mib);
-      if (precision != nn::Precision::kFp32 && fp32_points.defined()) {
-        std::printf("  pts vs fp32: median %.2e max %.2e", rel_median, rel_max);
-      }
+                  static_cast<double>(params) / 1e6, build_s, 1e3 * run.encoder.seconds, 1e3 * run.decoder.seconds,
+                  1e3 * run.heads.seconds, 1e3 * run.frame_s, 1.0 / run.frame_s, gflops * run.frame_s, run.peak_mib);
+      if (compared) std::printf("  pts vs fp32: median %.2e max %.2e", rel_median, rel_max);
       std::printf("\n");
+      const double gemm = precision == nn::Precision::kFp32 || device.is_cuda() ? gflops : bf16_gflops;
+      char line[512];
+      const auto rate = [](const StageFigures& st) { return st.seconds > 0 ? st.gflop / st.seconds : 0.0; };
+      std::snprintf(line, sizeof(line),
+                    "%-16s %8.3g %8.3g %8.3g   %7.1f %5.0f%%  %7.1f %5.0f%%  %7.1f %5.0f%%", label.c_str(),
+                    run.encoder.gflop, run.decoder.gflop, run.heads.gflop, rate(run.encoder),
+                    100 * rate(run.encoder) / gemm, rate(run.decoder), 100 * rate(run.decoder) / gemm,
+                    rate(run.heads), 100 * rate(run.heads) / gemm);
+      rate_lines.push_back(line);
       nlohmann::ordered_json e;
-      e["frames_timed"] = timed;
-      e["encoder_ms"] = 1e3 * sum.encoder_s / n;
-      e["decoder_ms"] = 1e3 * sum.decoder_s / n;
-      e["heads_ms"] = 1e3 * sum.head_s / n;
-      e["frame_ms"] = 1e3 * per_frame_s;
-      e["frame_s"] = per_frame_s;
-      e["frames_per_s"] = 1.0 / per_frame_s;
-      e["frame_cost_in_sgemm_gflop"] = gflops * per_frame_s;
-      e["peak_rss_mib"] = peak_mib;
-      if (precision != nn::Precision::kFp32 && fp32_points.defined()) {
-        e["points_rel_diff_vs_fp32"] = {{"median", rel_median}, {"max", rel_max}};
-      }
+      e["frames_timed"] = run.timed;
+      e["warmup_frames"] = options.warmup;
+      e["references"] = run.references;
+      e["encoder_ms"] = 1e3 * run.encoder.seconds;
+      e["decoder_ms"] = 1e3 * run.decoder.seconds;
+      e["heads_ms"] = 1e3 * run.heads.seconds;
+      e["frame_ms"] = 1e3 * run.frame_s;
+      e["frame_s"] = run.frame_s;
+      e["frames_per_s"] = 1.0 / run.frame_s;
+      e["frame_cost_in_sgemm_gflop"] = gflops * run.frame_s;
+      e["gemm_gflops"] = gemm;
+      e["stages"]["encoder"] = StageJson(run.encoder, gemm);
+      e["stages"]["decoder"] = StageJson(run.decoder, gemm);
+      e["stages"]["heads"] = StageJson(run.heads, gemm);
+      e["peak_rss_mib"] = run.peak_mib;
+      if (compared) e["points_rel_diff_vs_fp32"] = {{"median", rel_median}, {"max", rel_max}};
       if (precisions.size() == 1) {
         for (const auto& item : e.items()) entry[item.key()] = item.value();
       }
       entry["precision"][nn::ToString(precision)] = e;
     }
-    json["configs"][name] = entry;
+    pass["configs"][name] = entry;
+  }
+  std::printf("%-16s %8s %8s %8s   %14s  %14s  %14s\n", "GFLOP per frame", "encoder", "decoder", "heads",
+              "enc GFLOP/s", "dec GFLOP/s", "heads GFLOP/s");
+  for (const std::string& line : rate_lines) std::printf("%s\n", line.c_str());
+  std::printf("(%% of the GEMM rate of this precision in this process; FLOPs of products and convolutions, "
+              "counted on one extra frame)\n");
+  return pass;
+}
+
+// The same benchmark in a child process with SCAL3R_TUNING=off; its JSON.
+nlohmann::ordered_json RunUntunedBaseline(const BenchForwardOptions& options) {
+  const std::filesystem::path json = std::filesystem::temp_directory_path() /
+                                     ("scal3r_bench_forward_untuned_" + std::to_string(::getpid()) + ".json");
+  std::vector<std::string> args = {"scal3r", "bench", "forward", "--backbone", options.backbone, "--frames",
+                                   std::to_string(options.frames), "--warmup", std::to_string(options.warmup),
+                                   "--threads", options.threads, "--precision", options.precisions,
+                                   "--device", options.device, "--json", json.string()};
+  if (!options.configs.empty()) args.insert(args.end(), {"--configs", options.configs});
+  if (options.height > 0) args.insert(args.end(), {"--height", std::to_string(options.height)});
+  if (options.width > 0) args.insert(args.end(), {"--width", std::to_string(options.width)});
+  std::printf("\n== baseline: the same benchmark with SCAL3R_TUNING=off (child process)\n");
+  std::fflush(stdout);
+  const int code =
+      WaitForChild(SpawnSelf(args, {"SCAL3R_TUNING=off"}, "the untuned baseline", VariablesAddedByTuning()));
+  SCAL3R_THROW_CHECK(code == 0) << "the untuned baseline (scal3r bench forward with SCAL3R_TUNING=off) exited with " << code;
+  nlohmann::ordered_json j = nlohmann::ordered_json::parse(ReadFileToString(json));
+  std::filesystem::remove(json);
+  return j;
+}
+
+}  // namespace
+
+int BenchForward(const BenchForwardOptions& options) {
+  const torch::Device device(options.device);
+  std::vector<int> thread_counts;
+  for (const std::string& t : SplitString(options.threads, ',')) {
+    int n = 0;
+    SCAL3R_THROW_CHECK(ParseInt(t, &n) && n >= 1) << "--threads: '" << t << "' is not a thread count >= 1";
+    thread_counts.push_back(n);
+  }
+  SCAL3R_THROW_CHECK(!thread_counts.empty()) << "--threads: none given";
+  SCAL3R_THROW_CHECK(options.warmup >= 0) << "--warmup " << options.warmup << ": expected >= 0";
+  nn::SetComputeThreads(thread_counts.front());
+  if (options.backbone == "stream3r") {
+    SCAL3R_THROW_CHECK(options.precisions == "fp32")
+        << "--precision " << options.precisions << ": the STream3R backbone runs in fp32 only so far";
+    SCAL3R_THROW_CHECK(options.baseline.empty()) << "--baseline: CUT3R only";
+    const double gflops = GemmGflops(device);
+    std::printf("scal3r bench forward --backbone stream3r: device %s, %d threads, sgemm %.1f GFLOP/s\n%s\n",
+                options.device.c_str(), thread_counts.front(), gflops, TuningLine().c_str());
+    return BenchForwardStream3r(options, device, gflops);
+  }
+  SCAL3R_THROW_CHECK(options.backbone == "cut3r") << "unknown backbone '" << options.backbone << "'";
+  std::vector<nn::Precision> precisions;
+  for (const std::string& p : SplitString(options.precisions, ',')) {
+    precisions.push_back(nn::PrecisionFromString(p));
+    nn::CheckPrecision(precisions.back(), device);
+  }
+  SCAL3R_THROW_CHECK(!precisions.empty()) << "--precision: none given";
+  // float32 first, so that the others are compared with it.
+  std::stable_sort(precisions.begin(), precisions.end(),
+                   [](nn::Precision a, nn::Precision b) { return a == nn::Precision::kFp32 && b != a; });
+  std::printf("scal3r bench forward: device %s, %d warm-up frame%s\n%s\n", options.device.c_str(), options.warmup,
+              options.warmup == 1 ? "" : "s", TuningLine().c_str());
+  nlohmann::ordered_json json;
+  json["device"] = options.device;
+  json["tuning"] = ProcessTuningJson();
+  for (const int threads : thread_counts) {
+    nn::SetComputeThreads(threads);
+    nlohmann::ordered_json pass = BenchCut3rPass(options, device, precisions, threads);
+    if (threads == thread_counts.front()) {
+      // The first pass at the top level (the layout before thread lists existed).
+      json["threads"] = threads;
+      for (const auto& item : pass.items()) {
+        if (item.key() != "threads") json[item.key()] = item.value();
+      }
+    }
+    if (thread_counts.size() > 1) json["by_threads"][std::to_string(threads)] = pass;
   }
   std::printf("(GFLOP/s*s: one frame's time expressed as sgemm work, comparable across machines; "
               "peak_MiB is the process peak so far)\n");
+  if (thread_counts.size() > 1) {
+    std::printf("\nthread scaling (frame time at %d threads / at each count):\n", thread_counts.front());
+    for (const auto& [name, entry] : json["configs"].items()) {
+      for (const auto& [precision, e] : entry["precision"].items()) {
+        std::printf("  %-12s %-5s", name.c_str(), precision.c_str());
+        const double base = e["frame_s"].get<double>();
+        for (const int threads : thread_counts) {
+          const double s = json["by_threads"][std::to_string(threads)]["configs"][name]["precision"][precision]["frame_s"];
+          std::printf("  %d: %.3f s (x%.2f)", threads, s, base / s);
+        }
+        std::printf("\n");
+      }
+    }
+  }
+  if (options.baseline == "untuned") {
+    const nlohmann::ordered_json untuned = RunUntunedBaseline(options);
+    std::printf("\ntuned vs untuned (SCAL3R_TUNING=off), same binary, same machine, one run:\n");
+    std::printf("  %-12s %-5s %7s %12s %12s %8s\n", "config", "prec", "threads", "untuned_s", "tuned_s", "speed-up");
+    for (const int threads : thread_counts) {
+      const std::string key = std::to_string(threads);
+      const nlohmann::ordered_json& mine = thread_counts.size() > 1 ? json["by_threads"][key] : json;
+      const nlohmann::ordered_json& theirs = thread_counts.size() > 1 ? untuned["by_threads"][key] : untuned;
+      for (const auto& [name, entry] : mine["configs"].items()) {
+        for (const auto& [precision, e] : entry["precision"].items()) {
+          const double tuned_s = e["frame_s"].get<double>();
+          const double untuned_s = theirs["configs"][name]["precision"][precision]["frame_s"].get<double>();
+          std::printf("  %-12s %-5s %7d %12.3f %12.3f %7.2fx\n", name.c_str(), precision.c_str(), threads, untuned_s,
+                      tuned_s, untuned_s / tuned_s);
+          json["untuned_baseline"][key][name][precision] = {
+              {"untuned_frame_s", untuned_s}, {"tuned_frame_s", tuned_s}, {"speedup", untuned_s / tuned_s}};
+        }
+      }
+    }
+    json["untuned_baseline_tuning"] = untuned["tuning"];
+  }
   if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
   return 0;
 }

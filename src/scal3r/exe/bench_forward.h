@@ -9,10 +9,18 @@ struct BenchForwardOptions {
   std::string backbone = "cut3r";  // or "stream3r"
   // Comma-separated; empty: cut3r "tiny,224-linear,512-dpt", stream3r "tiny,518".
   std::string configs;
-  int frames = 0;      // 0: per-config default (tiny 20, 224-linear 2, 512-dpt 1; stream3r tiny 20, 518 2)
+  // Timed frames after `warmup` untimed ones; 0: per-config default (tiny 20, 224-linear 2, 512-dpt 2;
+  // stream3r tiny 20, 518 2). Each frame queries up to 4 references (the most recent first) and writes
+  // its state back, as a run does.
+  int frames = 0;
+  int warmup = 1;
   int64_t height = 0;  // 0: per-config default
   int64_t width = 0;
-  int threads = 1;
+  // Comma-separated thread counts, each a full pass (libtorch's pool and OpenBLAS's threads).
+  std::string threads = "1";
+  // "untuned": the same benchmark in a child process with SCAL3R_TUNING=off (util/process_tuning.h),
+  // reported side by side with this one.
+  std::string baseline;
   std::string device = "cpu";
   // Comma-separated fp32, bf16, fp16 (CUDA): each configuration runs in each, float32 first, and
   // the others' first point map is compared with float32's (CUT3R).

@@ -11,13 +11,14 @@
 #include "scal3r/exe/bench_loop.h"
 #include "scal3r/mapping/place_index.h"
 #include "scal3r/nn/loop_descriptor.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/process_stats.h"
 
 namespace scal3r {
 
 int BenchLoop(const BenchLoopOptions& options) {
-  torch::set_num_threads(options.threads);
+  nn::SetComputeThreads(options.threads);
   torch::manual_seed(0);
   nlohmann::ordered_json json;
   // Descriptor.

@@ -12,6 +12,7 @@
 #include "scal3r/dist/process_group.h"
 #include "scal3r/exe/bench_forward.h"
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/train/trainer.h"
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/file_util.h"
@@ -81,7 +82,7 @@ int BenchTrainGroups(const BenchTrainOptions& options) {
 int BenchTrain(const BenchTrainOptions& options) {
   if (options.world_size > 1 && !options.dist_worker) return BenchTrainGroups(options);
   const torch::Device device(options.device);
-  torch::set_num_threads(options.threads);
+  nn::SetComputeThreads(options.threads);
   // One rank of a group (BenchTrainGroups): the process group from torchrun's environment.
   std::unique_ptr<dist::ProcessGroup> group;
   if (options.dist_worker) {

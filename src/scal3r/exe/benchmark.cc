@@ -10,6 +10,7 @@
 
 #include "scal3r/dist/dist_options.h"
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/pipeline/benchmark.h"
 #include "scal3r/util/file_util.h"
 #include "scal3r/util/interrupt.h"
@@ -108,7 +109,7 @@ int RunBenchmarkCommand(int argc, char** argv) {
       }
     }
     if (no_loop_closure) o.loop_weights.clear();
-    torch::set_num_threads(threads);
+    nn::SetComputeThreads(threads);
     InstallInterruptHandler();
     ProgressLine line("scal3r benchmark", 20);  // off a terminal: a line every 20 frames
     std::string current;

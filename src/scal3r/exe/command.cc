@@ -14,6 +14,7 @@
 #include "scal3r/dist/dist_options.h"
 #include "scal3r/dist/group_error.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/process_tuning.h"
 
 namespace scal3r {
 
@@ -40,13 +41,26 @@ void ProgressLine::Update(int64_t done, int64_t total) {
   std::fflush(stderr);
 }
 
-int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what) {
+nlohmann::ordered_json ProcessTuningJson() {
+  const ProcessTuning t = GetProcessTuning();
+  return {{"enabled", t.enabled},
+          {"omp_wait_policy", t.omp_wait_policy},
+          {"omp_wait_policy_set_by_scal3r", t.omp_wait_policy_set},
+          {"openblas_coretype", t.openblas_coretype},
+          {"openblas_coretype_set_by_scal3r", t.openblas_coretype_set},
+          {"openblas_core", t.openblas_core},
+          {"heap_keeps_memory", t.heap_keeps_memory}};
+}
+
+int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what,
+              const std::vector<std::string>& unset) {
   std::vector<std::string> environment = env;
   for (char** e = environ; *e != nullptr; ++e) {
     const std::string entry = *e;
     const std::string name = entry.substr(0, entry.find('=') + 1);
     bool replaced = false;
     for (const std::string& x : env) replaced = replaced || x.rfind(name, 0) == 0;
+    for (const std::string& x : unset) replaced = replaced || name == x + "=";
     if (!replaced) environment.push_back(entry);
   }
   std::vector<char*> argv, envp;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 namespace scal3r {
 
@@ -22,6 +23,10 @@ constexpr int kExitBadInput = 2;
 int RunEval(int argc, char** argv);
 int RunCheckpoint(int argc, char** argv);
 int RunBench(int argc, char** argv);
+int RunInfo(int argc, char** argv);
+
+// This process's tuning (util/process_tuning.h) for run.json, bench JSON and `scal3r info --json`.
+nlohmann::ordered_json ProcessTuningJson();
 int RunTrain(int argc, char** argv);
 int RunTrainLoop(int argc, char** argv);
 int RunPgo(int argc, char** argv);
@@ -64,7 +69,9 @@ class ProgressLine {
 // environment is this one's, with `env` ("NAME=value") replacing entries of the same name.
 // Throws scal3r::Error naming `what` when it cannot start. WaitForChild: its exit code (128 +
 // the signal when it was killed).
-int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what);
+// `unset`: variables of this process's environment the child does not get.
+int SpawnSelf(std::vector<std::string> args, const std::vector<std::string>& env, const std::string& what,
+              const std::vector<std::string>& unset = {});
 int WaitForChild(int pid);
 
 // Runs `body` and turns exceptions into exit codes: scal3r::Error (bad input) -> 2 with a one-line

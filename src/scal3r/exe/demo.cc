@@ -17,6 +17,7 @@
 
 #include "scal3r/eval/trajectory_evaluation.h"
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/io/model_metadata.h"
 #include "scal3r/pipeline/reconstruction.h"
 #include "scal3r/util/file_util.h"
@@ -93,7 +94,7 @@ int RunDemo(int argc, char** argv) {
       ->check(CLI::IsMember({"cut3r", "ttt3r", "both"}))->capture_default_str();
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
-  torch::set_num_threads(threads);
+  nn::SetComputeThreads(threads);
   return RunGuarded([&] {
     if (weights.empty()) {
       weights = FindModelFile(kEmbeddedModelFile);

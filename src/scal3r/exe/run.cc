@@ -9,6 +9,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/pipeline/reconstruction.h"
 #include "scal3r/util/interrupt.h"
 #include "scal3r/util/logging.h"
@@ -179,7 +180,7 @@ int RunRun(int argc, char** argv) {
     o.relative_pose = !no_relative_pose;
     o.pipeline.gate = gate == "on" ? OnlinePipelineOptions::Gate::kOn
                                    : gate == "off" ? OnlinePipelineOptions::Gate::kOff : OnlinePipelineOptions::Gate::kAuto;
-    torch::set_num_threads(threads);
+    nn::SetComputeThreads(threads);
     // Ctrl-C / SIGTERM: finish the frame and write the outputs (a second one aborts).
     InstallInterruptHandler();
     ProgressLine progress("scal3r run");

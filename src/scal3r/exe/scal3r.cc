@@ -30,7 +30,8 @@ const std::vector<Command>& Commands() {
       {"train-loop", &scal3r::RunTrainLoop, "Train the loop-closure descriptor (DINOv2 + SALAD) on synthetic places"},
       {"demo", &scal3r::RunDemo, "Embedded model on a held-out synthetic loop: four variants scored side by side"},
       {"benchmark", &scal3r::RunBenchmarkCommand, "The paper's evaluation on KITTI, vKITTI 2, Sintel, TUM, ScanNet, 7-Scenes (resumable, sharded)"},
-      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth"},
+      {"bench", &scal3r::RunBench, "Benchmarks: checkpoint, forward, pgo, loop, train, synth, soak"},
+      {"info", &scal3r::RunInfo, "This machine and process: CPU, threads, library tuning, embedded models"},
   };
   return commands;
 }

@@ -12,6 +12,7 @@
 
 #include "scal3r/dist/dist_options.h"
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/train/backbone_training.h"
 #include "scal3r/train/training_run.h"
 #include "scal3r/util/interrupt.h"
@@ -101,7 +102,7 @@ int RunTrain(int argc, char** argv) {
   o.data.color_jitter = !no_jitter;
   o.max_seconds = max_minutes * 60.0;
   o.data.sampler.allow_repeat = !no_repeat;
-  torch::set_num_threads(threads);
+  nn::SetComputeThreads(threads);
   return RunGuarded([&] {
     InstallInterruptHandler();  // Ctrl-C / SIGTERM: finish the step, save, exit 0 (--resume continues)
     o.stage = train::ParseTrainStage(stage);

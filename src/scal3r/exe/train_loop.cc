@@ -9,6 +9,7 @@
 #include <torch/torch.h>
 
 #include "scal3r/exe/command.h"
+#include "scal3r/nn/torch_util.h"
 #include "scal3r/train/loop_training.h"
 #include "scal3r/util/logging.h"
 #include "scal3r/util/string_util.h"
@@ -62,7 +63,7 @@ int RunTrainLoop(int argc, char** argv) {
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   o.max_seconds = max_minutes * 60.0;
-  torch::set_num_threads(threads);
+  nn::SetComputeThreads(threads);
   return RunGuarded([&] {
     SCAL3R_THROW_CHECK(o.eval_only || !o.data.empty()) << "--data is required (unless --eval-only)";
     SCAL3R_THROW_CHECK(!o.eval_only || (!o.init.empty() && !o.val_data.empty()))

@@ -1,6 +1,6 @@
 # libtorch lives here (and in pipeline/, train/, exe/) only.
 scal3r_add_library(NAME nn
-  SRCS model_string.cc torch_util.cc precision.cc layers.cc dpt_head.cc cut3r_model.cc state_update.cc cut3r_stream.cc
+  SRCS model_string.cc torch_util.cc precision.cc flop_counter.cc layers.cc dpt_head.cc cut3r_model.cc state_update.cc cut3r_stream.cc
        cut3r_loader.cc loop_descriptor.cc state_dict.cc stream3r_model.cc
        stream3r_loader.cc stream3r_stream.cc backbone.cc
   PUBLIC_DEPS scal3r::io ${TORCH_LIBRARIES})
@@ -34,3 +34,5 @@ foreach(t precision_test stream3r_stream_test stream3r_parity_test stream3r_mani
     target_precompile_headers(scal3r_nn_${t} REUSE_FROM scal3r_nn)
   endif()
 endforeach()
+# The FLOP counter of bench forward: products, convolutions, stages, autocast counted once.
+scal3r_add_test(MODULE nn NAME flop_counter_test SRCS flop_counter_test.cc DEPS scal3r::nn)

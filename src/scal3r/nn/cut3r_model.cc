@@ -5,6 +5,7 @@
 #include <cmath>
 #include <regex>
 
+#include "scal3r/nn/flop_counter.h"
 #include "scal3r/nn/model_string.h"
 #include "scal3r/util/process_stats.h"
 #include "scal3r/util/logging.h"
@@ -351,6 +352,7 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
   Cut3rTimings* timings = options.timings;
   Cut3rFrameOutput out;
   Timer timer;
+  StageScope stage("encoder");  // for FlopCounter and libtorch's profiler
   const int64_t B = image.size(0), H = image.size(2), W = image.size(3);
   const int64_t D = config.dec_embed_dim;
   const auto [F, ppos] = Encode(image);
@@ -359,6 +361,7 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
     timings->encoder_s = timer.ElapsedSeconds();
     timer.Restart();
   }
+  stage.Begin("decoder");
   const torch::Tensor g = F.mean(1, true);  // [B, 1, Ce]
   const torch::Tensor camera_in =
       use_pose_token ? pose_token.expand({B, 1, D}) : pose_retriever->Inquire(g, mem);
@@ -461,6 +464,7 @@ Cut3rFrameOutput Cut3rModelImpl::ForwardFrame(const torch::Tensor& image, const 
     timings->decoder_s = timer.ElapsedSeconds();
     timer.Restart();
   }
+  stage.Begin("heads");
   const int64_t h1 = config.dec_depth * 2 / 4, h2 = config.dec_depth * 3 / 4;
   const std::vector<torch::Tensor> hooks = {F, xs[static_cast<size_t>(h1 - 1)].narrow(1, 1, N),
                                             xs[static_cast<size_t>(h2 - 1)].narrow(1, 1, N),

@@ -27,6 +27,7 @@ Cut3rFrameOutput Cut3rStream::Step(const torch::Tensor& image,
   Cut3rForwardOptions forward;
   forward.record_intermediates = options_.record_intermediates;
   forward.state_attention = ttt3r && rule.mode == Ttt3rMode::kAttn;
+  forward.timings = options_.timings;
   Cut3rFrameOutput out = model_->ForwardFrame(image, state_, memory_, use_pose_token, reference_tokens, forward);
   pending_state_ = out.new_state;
   pending_memory_ = out.new_mem;

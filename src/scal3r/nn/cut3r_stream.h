@@ -24,6 +24,8 @@ struct Cut3rStreamOptions {
   bool record_intermediates = false;
   // How Commit writes the state: CUT3R's replacement (default) or TTT3R's per-token blend.
   StateUpdateOptions state_update;
+  // If set, every Step writes the wall-clock split of its forward pass here (benchmarks).
+  Cut3rTimings* timings = nullptr;
 };
 
 class Cut3rStream {

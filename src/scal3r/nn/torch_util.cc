@@ -5,6 +5,7 @@
 
 #include "scal3r/io/checkpoint.h"
 #include "scal3r/util/logging.h"
+#include "scal3r/util/process_stats.h"
 
 namespace scal3r {
 namespace nn {
@@ -65,6 +66,12 @@ TensorView ViewOfTensor(const torch::Tensor& tensor) {
   v.storage_numel = owned->numel();
   v.owner = owned;
   return v;
+}
+
+void SetComputeThreads(int threads) {
+  SCAL3R_THROW_CHECK(threads >= 1) << "threads: " << threads << " (expected >= 1)";
+  torch::set_num_threads(threads);
+  SetOpenBlasThreads(threads);
 }
 
 int64_t CountParameters(const torch::nn::Module& module) {

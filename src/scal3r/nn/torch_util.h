@@ -33,6 +33,10 @@ std::map<std::string, torch::Tensor> LoadTensorMap(const std::filesystem::path& 
 void PutTensor(BinaryWriter& w, const torch::Tensor& tensor);
 torch::Tensor GetTensor(BinaryReader& r, const torch::Device& device);
 
+// Threads for the whole process's compute: libtorch's intra-op pool and OpenBLAS's own threads
+// (libtorch's float32 matrix products run in OpenBLAS, which does not follow libtorch's setting).
+void SetComputeThreads(int threads);
+
 // Parameters of a module, each tensor once (weights two heads share count once).
 int64_t CountParameters(const torch::nn::Module& module);
 

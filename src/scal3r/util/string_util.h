@@ -40,6 +40,16 @@ inline std::string JoinStrings(const std::vector<std::string>& items, const std:
   return out;
 }
 
+// A decimal int of at most 9 digits, nothing else (no sign, no spaces). False for anything else.
+inline bool ParseInt(const std::string& s, int* value) {
+  if (s.empty() || s.size() > 9) return false;
+  for (const char c : s) {
+    if (c < '0' || c > '9') return false;
+  }
+  *value = std::atoi(s.c_str());
+  return true;
+}
+
 // "512x384" -> width 512, height 384: digits, 'x', digits, nothing else. False for anything else.
 inline bool ParseWxH(const std::string& s, int* width, int* height) {
   const size_t x = s.find('x');
