@@ -87,13 +87,24 @@ int RunTrain(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--log-every", log_every, "Print every n-th step")->check(CLI::PositiveNumber);
   app.add_option("--device", o.device, "cpu or cuda")->check(CLI::IsMember({"cpu", "cuda"}))->capture_default_str();
-  app.add_flag("--bf16", o.bf16_autocast, "CUDA: bfloat16 autocast as the reference's bf16-mixed training");
+  std::string precision = "fp32";
+  app.add_option("--precision", precision,
+                 "fp32, or bf16: bfloat16 autocast (oneDNN on the CPU; the reference's bf16-mixed on CUDA)")
+      ->capture_default_str();
+  app.add_flag("--bf16", o.bf16_autocast, "Same as --precision bf16");
   app.add_option("--threads", threads, "Intra-op threads (default: all cores)")->check(CLI::PositiveNumber);
   // Data-parallel training: torchrun's environment, or the same as flags (flags win).
   if (const auto code = AddDistOptions(app, &o.dist)) return *code;
   app.add_option("--bucket-mb", bucket_mb, "Gradient all-reduce bucket size (MiB)")->check(CLI::PositiveNumber)
       ->capture_default_str();
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
+  if (precision == "bf16") {
+    o.bf16_autocast = true;
+  } else if (precision != "fp32") {
+    std::fprintf(stderr, "error: --precision %s: training runs in fp32 or bf16 (fp16 would need loss scaling)\n",
+                 precision.c_str());
+    return kExitBadInput;
+  }
   o.bucket_bytes = static_cast<int64_t>(bucket_mb * 1024.0 * 1024.0);
   if (no_augment) {
     o.data.aug_crop = 0;

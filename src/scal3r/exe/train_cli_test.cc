@@ -89,6 +89,31 @@ TEST_F(TrainCliTest, LowersTheLossResumesAndRuns) {
   EXPECT_TRUE(std::filesystem::exists(dir_ / "run" / "trajectory.tum"));
 }
 
+// --precision bf16 on the CPU (oneDNN autocast): the loss falls as in float32, the weights differ
+// from float32's (it did run in bfloat16), the file records it; fp16 is refused by name.
+TEST_F(TrainCliTest, Bf16OnTheCpuLowersTheLossToo) {
+  auto args = Args("bf16");
+  args.insert(args.end(), {"--precision", "bf16", "--max-steps", "12"});
+  testing::CliResult r = testing::RunScal3r(args, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const nlohmann::json report = nlohmann::json::parse(ReadFileToString(dir_ / "bf16" / "train.json"));
+  const auto& s = report["summary"];
+  EXPECT_EQ(s["steps"].get<int>(), 12);
+  EXPECT_LT(s["final_eval_loss"].get<double>(), 0.8 * s["initial_eval_loss"].get<double>()) << s.dump();
+  EXPECT_EQ(report["options"]["precision"], "bf16") << report.dump();
+  auto fp32 = Args("fp32");
+  fp32.insert(fp32.end(), {"--max-steps", "12"});
+  r = testing::RunScal3r(fp32, dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(ReadFileToString(dir_ / "bf16" / "model.safetensors"), ReadFileToString(dir_ / "fp32" / "model.safetensors"));
+  auto fp16 = Args("fp16");
+  fp16.insert(fp16.end(), {"--precision", "fp16"});
+  r = testing::RunScal3r(fp16, dir_);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("fp16"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ / "fp16" / "model.safetensors"));
+}
+
 // SIGTERM (or Ctrl-C) finishes the step, saves and exits 0; --resume continues from there.
 TEST_F(TrainCliTest, ASignalSavesAndResumeContinues) {
   auto args = Args("stopped");

@@ -52,6 +52,7 @@ nlohmann::json OptionsJson(const TrainingRunOptions& o) {
   j["eval_only"] = o.eval_only;
   j["device"] = o.device;
   j["bf16_autocast"] = o.bf16_autocast;
+  j["precision"] = o.bf16_autocast ? "bf16" : "fp32";
   return j;
 }
 
@@ -175,7 +176,6 @@ TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup
   const std::string scratch_string = from_scratch ? BackboneModelString(o.model) : std::string();
   torch::Device device(o.device);
   if (group != nullptr && device.is_cuda()) device = torch::Device(torch::kCUDA, static_cast<int8_t>(o.dist.local_rank));
-  SCAL3R_THROW_CHECK(!o.bf16_autocast || device.is_cuda()) << "--bf16 needs --device cuda";
   const auto ckpt_path = o.out / "checkpoint.safetensors";
   SCAL3R_THROW_CHECK(!lead || !o.resume || std::filesystem::is_regular_file(ckpt_path))
       << ckpt_path.string() << ": nothing to resume from";
@@ -294,7 +294,8 @@ TrainingRunSummary RunTrainingIn(const TrainingRunOptions& o, dist::ProcessGroup
                    o.loader.batch_size * world, world, o.loader.batch_size);
     }
   }
-  // CUDA bfloat16 autocast for the rest of the run (checked above: --bf16 needs CUDA).
+  // bfloat16 autocast for the rest of the run (nn/precision.h: on the CPU oneDNN's products, layer norms
+  // in float32; the relative-pose head stays float32).
   const nn::AutocastScope autocast(o.bf16_autocast ? nn::Precision::kBf16 : nn::Precision::kFp32, device);
 
   LoaderOptions loader_options = o.loader;

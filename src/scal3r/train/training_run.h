@@ -47,7 +47,7 @@ struct TrainingRunOptions {
   double max_seconds = 0.0;    // stop (and save) after this much wall time in this run (0: no limit)
   int64_t save_every = 0;      // steps between checkpoints (0: once per epoch)
   std::string device = "cpu";
-  bool bf16_autocast = false;  // CUDA only: the decoder in bfloat16 autocast (the reference's bf16-mixed)
+  bool bf16_autocast = false;  // bfloat16 autocast (nn/precision.h; CUDA: the reference's bf16-mixed)
   // Data-parallel training over dist.world_size processes (one per rank, each with these options):
   // rank 0's initial trainable tensors are broadcast, each rank builds its slice of the global batch
   // of loader.batch_size * world_size samples, gradients are averaged by a bucketed all-reduce before
