@@ -48,7 +48,7 @@ TEST(BenchCli, ForwardCut3rTinyStagesThreadsAndUntunedBaseline) {
   EXPECT_TRUE(j["tuning"]["enabled"].get<bool>());
   EXPECT_FALSE(j["untuned_baseline_tuning"]["enabled"].get<bool>());
   // The child does not inherit what the tuning added to this process's environment.
-  if (j["tuning"]["omp_wait_policy"] == "PASSIVE" && std::getenv("OMP_WAIT_POLICY") == nullptr) {
+  if (j["tuning"]["omp_wait_policy_set_by_scal3r"].get<bool>()) {
     EXPECT_EQ(j["untuned_baseline_tuning"]["omp_wait_policy"], "");
   }
   for (const char* threads : {"1", "2"}) {
@@ -70,8 +70,7 @@ TEST(BenchCli, ForwardCut3rTinyStagesThreadsAndUntunedBaseline) {
       EXPECT_GT(e["stages"]["encoder"]["gflops"].get<double>(), 0.0);
       const auto& base = j["untuned_baseline"][threads]["tiny"][precision];
       EXPECT_GT(base["untuned_frame_s"].get<double>(), 0.0);
-      EXPECT_NEAR(base["speedup"].get<double>(),
-                  base["untuned_frame_s"].get<double>() / base["tuned_frame_s"].get<double>(), 1e-9);
+      EXPECT_EQ(base["tuned_frame_s"], e["frame_s"]);  // the ratio is against this run's own row
     }
   }
   // The first thread count is also the top level (the layout without a thread list).

@@ -441,6 +441,7 @@ int BenchForward(const BenchForwardOptions& options) {
     SCAL3R_THROW_CHECK(options.precisions == "fp32")
         << "--precision " << options.precisions << ": the STream3R backbone runs in fp32 only so far";
     SCAL3R_THROW_CHECK(options.baseline.empty()) << "--baseline: CUT3R only";
+    SCAL3R_THROW_CHECK(thread_counts.size() == 1) << "--threads " << options.threads << ": one count for STream3R";
     const double gflops = GemmGflops(device);
     std::printf("scal3r bench forward --backbone stream3r: device %s, %d threads, sgemm %.1f GFLOP/s\n%s\n",
                 options.device.c_str(), thread_counts.front(), gflops, TuningLine().c_str());
@@ -461,10 +462,11 @@ int BenchForward(const BenchForwardOptions& options) {
   nlohmann::ordered_json json;
   json["device"] = options.device;
   json["tuning"] = ProcessTuningJson();
-  for (const int threads : thread_counts) {
+  for (size_t i = 0; i < thread_counts.size(); ++i) {
+    const int threads = thread_counts[i];
     nn::SetComputeThreads(threads);
     nlohmann::ordered_json pass = BenchCut3rPass(options, device, precisions, threads);
-    if (threads == thread_counts.front()) {
+    if (i == 0) {
       // The first pass at the top level (the layout before thread lists existed).
       json["threads"] = threads;
       for (const auto& item : pass.items()) {
@@ -493,6 +495,7 @@ int BenchForward(const BenchForwardOptions& options) {
     const nlohmann::ordered_json untuned = RunUntunedBaseline(options);
     std::printf("\ntuned vs untuned (SCAL3R_TUNING=off), same binary, same machine, one run:\n");
     std::printf("  %-12s %-5s %7s %12s %12s %8s\n", "config", "prec", "threads", "untuned_s", "tuned_s", "speed-up");
+    nlohmann::ordered_json baseline;  // filled apart: `mine` may be `json` itself, walked meanwhile
     for (const int threads : thread_counts) {
       const std::string key = std::to_string(threads);
       const nlohmann::ordered_json& mine = thread_counts.size() > 1 ? json["by_threads"][key] : json;
@@ -500,15 +503,16 @@ int BenchForward(const BenchForwardOptions& options) {
       for (const auto& [name, entry] : mine["configs"].items()) {
         for (const auto& [precision, e] : entry["precision"].items()) {
           const double tuned_s = e["frame_s"].get<double>();
-          const double untuned_s = theirs["configs"][name]["precision"][precision]["frame_s"].get<double>();
+          const double untuned_s = theirs.at("configs").at(name).at("precision").at(precision).at("frame_s").get<double>();
           std::printf("  %-12s %-5s %7d %12.3f %12.3f %7.2fx\n", name.c_str(), precision.c_str(), threads, untuned_s,
                       tuned_s, untuned_s / tuned_s);
-          json["untuned_baseline"][key][name][precision] = {
+          baseline[key][name][precision] = {
               {"untuned_frame_s", untuned_s}, {"tuned_frame_s", tuned_s}, {"speedup", untuned_s / tuned_s}};
         }
       }
     }
-    json["untuned_baseline_tuning"] = untuned["tuning"];
+    json["untuned_baseline"] = baseline;
+    json["untuned_baseline_tuning"] = untuned.at("tuning");
   }
   if (!options.json.empty()) WriteFileAtomically(options.json, json.dump(2) + "\n");
   return 0;

@@ -48,6 +48,9 @@ int RunInfo(int argc, char** argv) {
     j["avx512"] = HasFlag(flags, "avx512f");
     j["avx512_bf16"] = HasFlag(flags, "avx512_bf16");
     j["torch_threads"] = torch::get_num_threads();
+    std::string comm;
+    std::getline(std::ifstream("/proc/self/comm") >> std::ws, comm);
+    j["process_name"] = comm;  // the tuning's re-exec keeps the program's name
     j["tuning"] = ProcessTuningJson();
     for (const char* file : {kEmbeddedModelFile, kEmbeddedLoopModelFile}) {
       const auto path = TryFindModelFile(file);

@@ -65,6 +65,7 @@ TEST(InfoCli, Scal3rSetsWhatTheEnvironmentLacksAndTheLibrariesReadIt) {
   EXPECT_TRUE(t["enabled"].get<bool>());
   EXPECT_EQ(t["omp_wait_policy"], "PASSIVE");
   EXPECT_TRUE(t["omp_wait_policy_set_by_scal3r"].get<bool>());
+  EXPECT_EQ(info.json["process_name"], "scal3r");  // re-executed under its own name, not /proc/self/exe's
   EXPECT_NE(info.err.find("GOMP_SPINCOUNT = '0'"), std::string::npos) << info.err;
   EXPECT_TRUE(t["heap_keeps_memory"].get<bool>());
   ASSERT_FALSE(t["openblas_core"].get<std::string>().empty()) << "the binary's BLAS is OpenBLAS";

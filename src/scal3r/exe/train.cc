@@ -100,6 +100,9 @@ int RunTrain(int argc, char** argv) {
   if (const auto code = ParseCommandLine(app, argc, argv)) return *code;
   if (precision == "bf16") {
     o.bf16_autocast = true;
+  } else if (precision == "fp32" && o.bf16_autocast && app.count("--precision") > 0) {
+    std::fprintf(stderr, "error: --precision fp32 and --bf16 contradict each other\n");
+    return kExitBadInput;
   } else if (precision != "fp32") {
     std::fprintf(stderr, "error: --precision %s: training runs in fp32 or bf16 (fp16 would need loss scaling)\n",
                  precision.c_str());

@@ -24,29 +24,47 @@ double Product(c10::IntArrayRef v, size_t from = 0) {
   return p;
 }
 
+// Whether inputs [first, first + n) are tensors of the given ranks (the callbacks run before the op
+// checks its arguments: a malformed call is left to the op's own error, counted as 0).
+bool Ranks(c10::ArrayRef<const c10::IValue> in, size_t first, std::initializer_list<size_t> ranks) {
+  size_t i = first;
+  for (const size_t rank : ranks) {
+    if (i >= in.size() || !in[i].isTensor() || in[i].toTensor().dim() != static_cast<int64_t>(rank)) return false;
+    ++i;
+  }
+  return true;
+}
+
 // FLOPs of a counted op from its inputs; < 0 if the op is not one of them.
 double OpFlops(const char* name, c10::ArrayRef<const c10::IValue> in) {
   const auto sizes = [&](size_t i) { return in[i].toTensor().sizes(); };
   if (std::strcmp(name, "aten::mm") == 0) {  // [M, K] x [K, N]
+    if (!Ranks(in, 0, {2, 2})) return 0;
     return 2.0 * sizes(0)[0] * sizes(0)[1] * sizes(1)[1];
   }
   if (std::strcmp(name, "aten::addmm") == 0) {  // bias, [M, K], [K, N]
+    if (!Ranks(in, 1, {2, 2})) return 0;
     return 2.0 * sizes(1)[0] * sizes(1)[1] * sizes(2)[1];
   }
   if (std::strcmp(name, "aten::bmm") == 0) {  // [B, M, K] x [B, K, N]
+    if (!Ranks(in, 0, {3, 3})) return 0;
     return 2.0 * sizes(0)[0] * sizes(0)[1] * sizes(0)[2] * sizes(1)[2];
   }
   if (std::strcmp(name, "aten::baddbmm") == 0) {  // self, [B, M, K], [B, K, N]
+    if (!Ranks(in, 1, {3, 3})) return 0;
     return 2.0 * sizes(1)[0] * sizes(1)[1] * sizes(1)[2] * sizes(2)[2];
   }
   if (std::strcmp(name, "aten::convolution") == 0) {
     // input [N, C, *in], weight [O, C / g, *k] (transposed: [C, O / g, *k]), bias, stride, padding,
     // dilation, transposed, output_padding, groups.
+    if (in.size() < 9 || !in[0].isTensor() || !in[1].isTensor()) return 0;
     const auto x = sizes(0), w = sizes(1);
+    if (x.size() < 3 || w.size() != x.size()) return 0;
     const bool transposed = in[6].toBool();
     if (transposed) return 2.0 * x[0] * Product(x, 1) * Product(w, 1);  // every input times its taps
     const std::vector<int64_t> stride = in[3].toIntVector(), padding = in[4].toIntVector(),
                                dilation = in[5].toIntVector();
+    if (stride.empty() || padding.empty() || dilation.empty()) return 0;
     double out = 1;
     for (size_t d = 2; d < x.size(); ++d) {
       const size_t i = d - 2;

@@ -2,7 +2,8 @@
 // this thread (2 per multiply-add: mm, addmm, bmm, baddbmm, convolution incl. transposed), split by
 // the named stage scopes (StageScope) they run in. For benchmarks: the achieved GFLOP/s of a stage
 // against the GEMM rate of the same process. An op nested in a counted op (autocast's re-dispatch
-// of the same product in the lower type) is counted once.
+// of the same product in the lower type) is counted once. Not counted: matrix-vector products
+// (mv, addmv, dot, addbmm) and ops dispatched on other threads (autograd's backward, workers).
 #pragma once
 
 #include <map>

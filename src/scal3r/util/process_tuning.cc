@@ -1,7 +1,9 @@
 #include "scal3r/util/process_tuning.h"
 
 #include <dlfcn.h>
+#include <limits.h>
 #include <malloc.h>
+#include <sys/auxv.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -67,15 +69,20 @@ void TuneProcessBeforeLibraries(char** argv, char** envp) {
 
   // libc's own initialiser, which runs after this, resets the environment to the one the kernel
   // passed, so variables for the libraries are given by executing the program again with them
-  // (before any library's initialiser has run: a few milliseconds).
-  if (argv == nullptr || envp == nullptr) return;
+  // (before any library's initialiser has run, but after the loader mapped and relocated them:
+  // ~0.17 s here). Not when the program was started through the dynamic loader by hand
+  // (`ld.so ./scal3r`: no interpreter in the auxiliary vector, and /proc/self/exe is ld.so).
+  if (argv == nullptr || envp == nullptr || getauxval(AT_BASE) == 0) return;
   static char assignments[2][64];
-  static char marker[128];
+  static char marker[160];
+  static char self[PATH_MAX];
   int num_added = 0;
-  std::snprintf(marker, sizeof(marker), "%s=", kAddedVariable);
+  // The names an earlier tuned process listed stay listed.
+  const char* previous = FindVariable(envp, kAddedVariable);
+  std::snprintf(marker, sizeof(marker), "%s=%s", kAddedVariable, previous == nullptr ? "" : previous);
   const auto add = [&](const char* name, const char* value) {
     std::snprintf(assignments[num_added], sizeof(assignments[num_added]), "%s=%s", name, value);
-    if (num_added > 0) std::strncat(marker, ",", sizeof(marker) - std::strlen(marker) - 1);
+    if (marker[sizeof(kAddedVariable)] != '\0') std::strncat(marker, ",", sizeof(marker) - std::strlen(marker) - 1);
     std::strncat(marker, name, sizeof(marker) - std::strlen(marker) - 1);
     ++num_added;
   };
@@ -97,7 +104,15 @@ void TuneProcessBeforeLibraries(char** argv, char** envp) {
   for (int i = 0; i < num_added; ++i) env[k++] = assignments[i];
   env[k++] = marker;
   env[k] = nullptr;
-  execve("/proc/self/exe", argv, env);
+  // The program's own path, so that the new image keeps its name (ps, pgrep; /proc/self/exe would
+  // name it "exe"); /proc/self/exe itself if the path cannot be had or the file is gone.
+  const ssize_t length = readlink("/proc/self/exe", self, sizeof(self) - 1);
+  const char* path = "/proc/self/exe";
+  if (length > 0 && static_cast<size_t>(length) < sizeof(self) - 1) {
+    self[length] = '\0';
+    if (std::strstr(self, " (deleted)") == nullptr) path = self;
+  }
+  execve(path, argv, env);
   std::free(env);  // the exec failed (no /proc): run on with the libraries' defaults
 }
 
@@ -120,9 +135,10 @@ ProcessTuning GetProcessTuning() {
   t.enabled = g_state.enabled;
   const std::string added = GetEnv(kAddedVariable);
   t.omp_wait_policy = GetEnv("OMP_WAIT_POLICY");
-  t.omp_wait_policy_set = t.enabled && Contains(added, "OMP_WAIT_POLICY");
+  t.omp_wait_policy_set = t.enabled && Contains(added, "OMP_WAIT_POLICY") && t.omp_wait_policy == "PASSIVE";
   t.openblas_coretype = GetEnv("OPENBLAS_CORETYPE");
-  t.openblas_coretype_set = t.enabled && Contains(added, "OPENBLAS_CORETYPE");
+  t.openblas_coretype_set =
+      t.enabled && Contains(added, "OPENBLAS_CORETYPE") && t.openblas_coretype == "SKYLAKEX";
   t.heap_keeps_memory = g_state.heap_keeps_memory;
   using CoreName = char* (*)();
   const auto core_name = reinterpret_cast<CoreName>(dlsym(RTLD_DEFAULT, "openblas_get_corename"));

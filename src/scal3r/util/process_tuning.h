@@ -2,7 +2,8 @@
 // loaded: OpenMP's wait policy, OpenBLAS's kernel choice, and glibc's heap. Set before any shared
 // library initialiser runs (an ELF pre-initialiser in every scal3r executable, see
 // process_tuning_preinit.cc), which executes the program once more with the variables added when
-// the environment lacks them: before any library has initialised, so it costs a few milliseconds.
+// the environment lacks them: before any library has initialised (~0.17 s here: the loader maps and
+// relocates libtorch twice).
 //
 // Why (measured on this 2-core AVX-512 VM, `scal3r bench forward`, fp32, same binary, see the
 // README "Speed"): with the libraries' defaults the cores spend most of a frame in libgomp's
