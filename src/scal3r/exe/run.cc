@@ -100,6 +100,11 @@ int RunRun(int argc, char** argv) {
   app.add_option("--pgo-full-views", o.pipeline.pgo_full_views, "The pose graph keeps every view of the last N; older "
                  "non-keyframes leave it as fixed offsets to their keyframe (0: keep every view)")
       ->check(CLI::NonNegativeNumber)->capture_default_str();
+  app.add_option("--reject-above", o.pipeline.pgo.finalize.reject_above,
+                 "Final pose-graph solve: after convergence, leave out the factors whose whitened residual is above "
+                 "this (e.g. 1.345, Huber's threshold) and solve again, twice at most; 0: keep every factor (the "
+                 "reference's behaviour). Helps against gross relative-pose outliers, not against false loops")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   bool sync_global = false;
   app.add_flag("--sync-global-solves", sync_global, "Run the pose graph's global solves inside the update instead of "
                "in the background: slower, but the result no longer depends on timing (reproducible runs)");

@@ -156,7 +156,7 @@ TEST_F(RunCliTest, PresetsAndOverrides) {
   const auto out = dir_ / "preset_out";
   const testing::CliResult r = testing::RunScal3r(
       {"run", "--input", frames.string(), "--weights", weights_.string(), "--out", out.string(), "--preset", "kitti",
-       "--kf-window", "3", "--skip-pgo", "--sync-global-solves"},
+       "--kf-window", "3", "--skip-pgo", "--sync-global-solves", "--reject-above", "1.345"},
       dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json options = nlohmann::json::parse(ReadFileToString(out / "run.json"))["options"];
@@ -167,6 +167,26 @@ TEST_F(RunCliTest, PresetsAndOverrides) {
   EXPECT_EQ(options["num_init_frames"].get<int>(), 2);
   EXPECT_FALSE(options["pgo"].get<bool>());
   EXPECT_FALSE(options["background_global_solves"].get<bool>());  // --sync-global-solves
+  EXPECT_DOUBLE_EQ(options["finalize_reject_above"].get<double>(), 1.345);
+  // With the pose graph on (random test weights: nothing fits), a low threshold leaves factors out.
+  for (const char* threshold : {"0", "0.05"}) {
+    const auto rejected_out = dir_ / (std::string("rejected_") + threshold);
+    const testing::CliResult rr = testing::RunScal3r(
+        {"run", "--input", frames.string(), "--weights", weights_.string(), "--out", rejected_out.string(),
+         "--sync-global-solves", "--reject-above", threshold},
+        dir_);
+    ASSERT_EQ(rr.exit_code, 0) << rr.err;
+    const nlohmann::json summary = nlohmann::json::parse(ReadFileToString(rejected_out / "run.json"))["summary"];
+    if (std::string(threshold) == "0") {
+      EXPECT_EQ(summary["finalize_rejected_factors"].get<int>(), 0) << summary.dump();
+    } else {
+      EXPECT_GT(summary["finalize_rejected_factors"].get<int>(), 0) << summary.dump();
+    }
+  }
+  const testing::CliResult negative = testing::RunScal3r(
+      {"run", "--input", frames.string(), "--weights", weights_.string(), "--reject-above", "-1"}, dir_);
+  EXPECT_EQ(negative.exit_code, 2);
+  EXPECT_NE(negative.err.find("reject-above"), std::string::npos) << negative.err;
   EXPECT_EQ(testing::RunScal3r({"run", "--input", frames.string(), "--weights", weights_.string(), "--preset", "nope"}, dir_)
                 .exit_code,
             2);

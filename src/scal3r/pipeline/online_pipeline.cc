@@ -342,8 +342,9 @@ void OnlinePipeline::LoadState(BinaryReader& r, const torch::Device& device) {
       << r.name() << ": " << online_.size() << " online poses for " << next_view_ << " views";
 }
 
-std::vector<Rigid3d> OnlinePipeline::Finalize() {
-  if (graph_) graph_->Finalize();
+std::vector<Rigid3d> OnlinePipeline::Finalize(int* rejected_factors) {
+  const int rejected = graph_ ? graph_->Finalize().rejected_factors : 0;
+  if (rejected_factors != nullptr) *rejected_factors = rejected;
   return CurrentPoses();
 }
 

@@ -100,8 +100,9 @@ class OnlinePipeline {
   // buffer clear after it); update: the view may write the state.
   ViewResult ProcessView(const torch::Tensor& image, bool reset = false, bool update = true);
 
-  // Finishes the pose graph and returns the final pose of every view processed.
-  std::vector<Rigid3d> Finalize();
+  // Finishes the pose graph and returns the final pose of every view processed; `rejected_factors`
+  // (if given): how many factors the final solve's outlier rejection left out (pgo.finalize.reject_above).
+  std::vector<Rigid3d> Finalize(int* rejected_factors = nullptr);
 
   // The current estimate of every view processed so far: the pose graph's (which later views,
   // global solves and loop closures go on refining) or the online poses without PGO.

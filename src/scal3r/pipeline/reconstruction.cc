@@ -763,6 +763,7 @@ class RunOutputWriter {
                          {"dropped_frames", input.dropped},
                          {"pose_graph_views", summary->graph_views},
                          {"pose_graph_factors", summary->graph_factors},
+                         {"finalize_rejected_factors", summary->finalize_rejected_factors},
                          {"checkpoints", summary->checkpoints},
                          {"checkpoint_seconds", summary->checkpoint_seconds},
                          {"checkpoint_mb", static_cast<double>(summary->checkpoint_bytes) / 1e6},
@@ -960,6 +961,7 @@ nlohmann::ordered_json OptionsReport(const ReconstructionOptions& o, const RunBa
           {"loop_threshold", pipeline.loop.similarity_threshold}, {"loop_gap", pipeline.loop.temporal_gap},
           {"descriptor_size", pipeline.descriptor_size},
           {"background_global_solves", pipeline.pgo.background}, {"relpose_gap_power", pipeline.noise.gap_power},
+          {"finalize_reject_above", pipeline.pgo.finalize.reject_above},
           {"kf_window", o.pipeline.buffer.kf_window},
           {"nkf_buffer_size", o.pipeline.buffer.nkf_buffer_size},
           {"max_ref_frames", o.pipeline.buffer.max_ref_frames},
@@ -1231,7 +1233,7 @@ ReconstructionSummary RunReconstruction(const ReconstructionOptions& options,
   }
 
   // Final poses: the optimised graph, the chain (PGO off) or the backbone's own poses.
-  std::vector<Rigid3d> poses = pipeline.Finalize();
+  std::vector<Rigid3d> poses = pipeline.Finalize(&summary.finalize_rejected_factors);
   summary.graph_views = static_cast<int64_t>(pipeline.graph_views());
   summary.graph_factors = static_cast<int64_t>(pipeline.graph_factors());
   if (!relative_pose) poses = absolute;

@@ -124,6 +124,7 @@ struct ReconstructionSummary {
   int64_t input_dropped_frames = 0;
   // The pose graph at the end (OnlinePipelineOptions::pgo_full_views): views and factors kept.
   int64_t graph_views = 0, graph_factors = 0;
+  int finalize_rejected_factors = 0;  // left out by the final solve's outlier rejection (--reject-above)
   // Checkpoints written by this process (their time, the last one's size), and how often the run
   // was resumed (0: never).
   int64_t checkpoints = 0, resumes = 0;
