@@ -214,6 +214,7 @@ namespace {
 
 struct StageFigures {
   double seconds = 0, gflop = 0;
+  double gflops() const { return seconds > 0 ? gflop / seconds : 0.0; }  // the achieved rate
 };
 
 // One configuration in one precision on the current thread count.
@@ -287,8 +288,8 @@ nlohmann::ordered_json StageJson(const StageFigures& s, double gemm_gflops) {
   nlohmann::ordered_json j;
   j["ms"] = 1e3 * s.seconds;
   j["gflop"] = s.gflop;
-  j["gflops"] = s.seconds > 0 ? s.gflop / s.seconds : 0.0;
-  j["share_of_gemm_rate"] = s.seconds > 0 && gemm_gflops > 0 ? s.gflop / s.seconds / gemm_gflops : 0.0;
+  j["gflops"] = s.gflops();
+  j["share_of_gemm_rate"] = gemm_gflops > 0 ? s.gflops() / gemm_gflops : 0.0;
   return j;
 }
 
@@ -364,12 +365,11 @@ nlohmann::ordered_json BenchCut3rPass(const BenchForwardOptions& options, const 
       std::printf("\n");
       const double gemm = precision == nn::Precision::kFp32 || device.is_cuda() ? gflops : bf16_gflops;
       char line[512];
-      const auto rate = [](const StageFigures& st) { return st.seconds > 0 ? st.gflop / st.seconds : 0.0; };
       std::snprintf(line, sizeof(line),
                     "%-16s %8.3g %8.3g %8.3g   %7.1f %5.0f%%  %7.1f %5.0f%%  %7.1f %5.0f%%", label.c_str(),
-                    run.encoder.gflop, run.decoder.gflop, run.heads.gflop, rate(run.encoder),
-                    100 * rate(run.encoder) / gemm, rate(run.decoder), 100 * rate(run.decoder) / gemm,
-                    rate(run.heads), 100 * rate(run.heads) / gemm);
+                    run.encoder.gflop, run.decoder.gflop, run.heads.gflop, run.encoder.gflops(),
+                    100 * run.encoder.gflops() / gemm, run.decoder.gflops(), 100 * run.decoder.gflops() / gemm,
+                    run.heads.gflops(), 100 * run.heads.gflops() / gemm);
       rate_lines.push_back(line);
       nlohmann::ordered_json e;
       e["frames_timed"] = run.timed;
